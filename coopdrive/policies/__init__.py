@@ -1,0 +1,9 @@
+"""Policies for the gym's agents, registered by name and built from agent presets.
+
+Importing this package registers every built-in policy (see :mod:`.registry`).
+"""
+
+from coopdrive.policies import rsu  # noqa: F401  (registers the RSU policies)
+from coopdrive.policies.registry import POLICIES, load_agent_spec, make_agent, policy_names, register
+
+__all__ = ["POLICIES", "load_agent_spec", "make_agent", "policy_names", "register"]
