@@ -1,0 +1,161 @@
+"""The ground the camera sees: a map description and its top-down label texture.
+
+:class:`GroundMap` is what the simulator hands the camera: road surface polygons,
+lane-line polylines and crosswalk polygons in the world frame (x east, y north, m).
+:class:`GroundTexture` rasterises it once per scenario into a north-up grid of labels
+(off-road, road, lane marking, crosswalk stripe) with Pillow's polygon and line fills;
+each camera frame then only looks labels up at the ground points of its pixels.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+import numpy as np
+from PIL import Image, ImageDraw
+
+from coopdrive.config import check
+
+TEXTURE_MARGIN_M = 2.0  # texture beyond the map's extent [m]: room for line widths; lookups
+# farther out clip onto the off-road border
+MAX_TEXTURE_CELLS = 16_000_000  # above this the cell size grows (memory: 1 byte per cell)
+DASH_SAMPLE_M = 0.25  # polylines are resampled at this spacing to cut dashes [m]
+
+
+class GroundLabel(enum.IntEnum):
+    OFF_ROAD = 0
+    ROAD = 1
+    LANE_MARKING = 2
+    CROSSWALK = 3
+
+
+def _as_polylines(items: tuple, name: str, min_points: int) -> None:
+    for i, a in enumerate(items):
+        arr = np.asarray(a)
+        check(arr.ndim == 2 and arr.shape[1] == 2 and arr.shape[0] >= min_points
+              and bool(np.isfinite(arr).all()), f"{name}[{i}]", getattr(arr, "shape", arr),
+              f"a finite (P, 2) array with P >= {min_points}")
+
+
+@dataclass(frozen=True)
+class GroundMap:
+    """Painted ground of a scenario, in the world frame; the simulator fills it from its lanes.
+
+    Road polygons are drawn first, then crosswalks, then lane lines on top. A lane's
+    surface is most simply its left boundary followed by its reversed right boundary.
+    """
+
+    road_polygons: tuple[np.ndarray, ...] = ()  # each (V, 2) [m]: drivable surface, V >= 3
+    lane_lines: tuple[np.ndarray, ...] = ()  # each (P, 2) [m]: a painted line's centre polyline, P >= 2
+    lane_line_dashed: tuple[bool, ...] = ()  # per lane line: dashed (True) or solid; () = all solid
+    crosswalks: tuple[np.ndarray, ...] = ()  # each (V, 2) [m]; stripes run across its longest edge
+    lane_line_width_m: float = 0.15  # painted line width [m]
+    dash_length_m: float = 3.0  # painted part of a dashed line [m]
+    dash_gap_m: float = 6.0  # gap between dashes [m]
+    crosswalk_stripe_m: float = 0.5  # width of one zebra stripe and of one gap [m]
+
+    def __post_init__(self) -> None:
+        _as_polylines(self.road_polygons, "road_polygons", 3)
+        _as_polylines(self.lane_lines, "lane_lines", 2)
+        _as_polylines(self.crosswalks, "crosswalks", 3)
+        check(len(self.lane_line_dashed) in (0, len(self.lane_lines)), "lane_line_dashed",
+              len(self.lane_line_dashed), f"0 or {len(self.lane_lines)} flags (one per lane line)")
+        for name in ("lane_line_width_m", "dash_length_m", "dash_gap_m", "crosswalk_stripe_m"):
+            check(getattr(self, name) > 0, name, getattr(self, name), "> 0 [m]")
+
+    def bounds(self) -> tuple[float, float, float, float] | None:
+        """(x_min, y_min, x_max, y_max) of everything drawn [m], or None if the map is empty."""
+        pts = [np.asarray(a, dtype=np.float64) for a in self.road_polygons + self.lane_lines + self.crosswalks]
+        if not pts:
+            return None
+        allp = np.concatenate(pts)
+        return (float(allp[:, 0].min()), float(allp[:, 1].min()),
+                float(allp[:, 0].max()), float(allp[:, 1].max()))
+
+
+def _dashes(line: np.ndarray, on: float, off: float) -> list[np.ndarray]:
+    """The painted pieces of a dashed polyline, each a (P, 2) polyline."""
+    seg = np.linalg.norm(np.diff(line, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    if s[-1] <= 0:
+        return []
+    t = np.arange(0.0, s[-1] + DASH_SAMPLE_M, DASH_SAMPLE_M).clip(max=s[-1])
+    pts = np.stack([np.interp(t, s, line[:, 0]), np.interp(t, s, line[:, 1])], axis=1)
+    painted = (t % (on + off)) < on
+    pieces, start = [], None
+    for i, p in enumerate(painted):
+        if p and start is None:
+            start = i
+        if (not p or i == len(t) - 1) and start is not None:
+            end = i + 1 if p else i
+            if end - start >= 2:
+                pieces.append(pts[start:end])
+            start = None
+    return pieces
+
+
+class GroundTexture:
+    """A north-up label grid of a :class:`GroundMap`; ``labels[row, col]`` is a GroundLabel."""
+
+    def __init__(self, ground: GroundMap | None, resolution_m: float):
+        bounds = ground.bounds() if ground is not None else None
+        if bounds is None:  # nothing painted: a 1-cell world of off-road ground
+            self.x0, self.y1, self.res = 0.0, 0.0, 1.0
+            self.labels = np.zeros((1, 1), dtype=np.uint8)
+            return
+        x0, y0, x1, y1 = bounds
+        x0, y0, x1, y1 = x0 - TEXTURE_MARGIN_M, y0 - TEXTURE_MARGIN_M, x1 + TEXTURE_MARGIN_M, y1 + TEXTURE_MARGIN_M
+        cells = (x1 - x0) * (y1 - y0) / resolution_m ** 2
+        res = resolution_m * max(1.0, float(np.sqrt(cells / MAX_TEXTURE_CELLS)))  # a huge map: coarser cells
+        self.x0, self.y1, self.res = x0, y1, res
+        width, height = int(np.ceil((x1 - x0) / res)), int(np.ceil((y1 - y0) / res))
+        img = Image.new("L", (width, height), int(GroundLabel.OFF_ROAD))
+        draw = ImageDraw.Draw(img)
+        for poly in ground.road_polygons:
+            draw.polygon(self._pixel_xy(poly), fill=int(GroundLabel.ROAD))
+        labels = np.array(img, dtype=np.uint8)
+        for poly in ground.crosswalks:
+            self._paint_crosswalk(labels, np.asarray(poly, dtype=np.float64), ground.crosswalk_stripe_m)
+        img = Image.fromarray(labels)
+        draw = ImageDraw.Draw(img)
+        line_px = max(1, int(round(ground.lane_line_width_m / res)))
+        dashed = ground.lane_line_dashed or (False,) * len(ground.lane_lines)
+        for line, is_dashed in zip(ground.lane_lines, dashed):
+            line = np.asarray(line, dtype=np.float64)
+            pieces = _dashes(line, ground.dash_length_m, ground.dash_gap_m) if is_dashed else [line]
+            for piece in pieces:
+                draw.line(self._pixel_xy(piece), fill=int(GroundLabel.LANE_MARKING), width=line_px, joint="curve")
+        labels = np.array(img, dtype=np.uint8)  # (rows, cols), row 0 = north edge
+        labels[[0, -1], :] = labels[:, [0, -1]] = int(GroundLabel.OFF_ROAD)  # lookup() clips onto this border
+        self.labels = labels
+
+    def _pixel_xy(self, pts: np.ndarray) -> list[tuple[float, float]]:
+        """World points -> Pillow's (column, row) pixel coordinates (pixel centres at +0.5)."""
+        p = np.asarray(pts, dtype=np.float64)
+        return [(float(x), float(y)) for x, y in
+                zip((p[:, 0] - self.x0) / self.res - 0.5, (self.y1 - p[:, 1]) / self.res - 0.5)]
+
+    def _paint_crosswalk(self, labels: np.ndarray, poly: np.ndarray, stripe_m: float) -> None:
+        """Zebra stripes inside ``poly``, alternating along its longest edge."""
+        mask_img = Image.new("L", (labels.shape[1], labels.shape[0]), 0)
+        ImageDraw.Draw(mask_img).polygon(self._pixel_xy(poly), fill=1)
+        rows, cols = np.nonzero(np.array(mask_img, dtype=bool))
+        if rows.size == 0:
+            return
+        edges = np.roll(poly, -1, axis=0) - poly
+        axis = edges[np.argmax(np.linalg.norm(edges, axis=1))]
+        axis = axis / np.linalg.norm(axis)
+        x = self.x0 + (cols + 0.5) * self.res
+        y = self.y1 - (rows + 0.5) * self.res
+        along = (x - poly[0, 0]) * axis[0] + (y - poly[0, 1]) * axis[1]
+        white = np.floor(along / stripe_m).astype(np.int64) % 2 == 0
+        labels[rows[white], cols[white]] = int(GroundLabel.CROSSWALK)
+
+    def lookup(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Labels at world points (any shape); off-road outside the texture."""
+        h, w = self.labels.shape
+        # the texture's outermost cells are off-road (the margin), so clipping = off-road outside
+        col = np.clip((x - self.x0) * (1.0 / self.res), 0, w - 1).astype(np.intp)
+        row = np.clip((self.y1 - y) * (1.0 / self.res), 0, h - 1).astype(np.intp)
+        return self.labels[row, col]

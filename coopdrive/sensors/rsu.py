@@ -1,0 +1,222 @@
+"""The roadside unit's sensor: a lidar with a 3D object detector, modelled statistically.
+
+One call of :meth:`RsuSensor.sense` turns a ground-truth :class:`Snapshot` into the
+detector's output for one scan:
+
+1. coverage: box centre within ``range_m`` and the horizontal field of view;
+2. line of sight: the fraction of 5 sample points (centre, 4 corners) visible past the
+   static occluders and (optionally) vehicle boxes, tested in 3D from the mount height
+   (:mod:`coopdrive.sensors.line_of_sight`);
+3. detection with probability ``p_max * class factor * visible fraction * logistic(range)``;
+4. box noise in the target's frame, growing with range; heading flips; velocity and
+   size noise; a score around the detection probability;
+5. class confusion among vehicle / pedestrian / cyclist;
+6. Poisson false alarms spread uniformly over the covered sector.
+
+The output is a :class:`Detections` in the world frame, shuffled so that nothing
+downstream can learn from the order. ``truth_id`` is privileged (for metrics and
+tests only; never put it in a message).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from coopdrive.geometry import box_corners, unit, wrap_angle
+from coopdrive.sensors.config import RsuSensorConfig
+from coopdrive.sensors.line_of_sight import (TARGET_POINT_HEIGHT_FRAC, Walls, occluder_walls,
+                                             sample_points, vehicle_walls, visible_fraction)
+from coopdrive.sim.truth import ObjectClass, Occluder, Snapshot
+
+# Classes a detector reports and confuses; false alarms are drawn among them with these
+# weights [-] and typical (length, width, height) [m] (clutter most often looks like a car).
+DETECTED_CLASSES = np.array([ObjectClass.VEHICLE, ObjectClass.PEDESTRIAN, ObjectClass.CYCLIST], dtype=np.int8)
+FALSE_ALARM_CLASS_WEIGHTS = np.array([0.6, 0.3, 0.1])
+TYPICAL_SIZE_M = np.array([[4.5, 1.9, 1.6], [0.6, 0.6, 1.7], [1.8, 0.6, 1.7]])
+FALSE_ALARM_SPEED_SIGMA_MPS = 1.0  # clutter is mostly static; its velocity noise [m/s]
+MIN_SIZE_M = 0.1  # no reported box dimension is smaller than this [m]
+MIN_SCORE = 0.01  # scores are clipped to [MIN_SCORE, 1] [-]
+
+
+@dataclass(frozen=True)
+class Detections:
+    """One scan of detector output; every array has length D (row = detection)."""
+
+    time_s: float  # [s] of the scan (the truth's time)
+    position: np.ndarray  # (D, 2) float64, box centre east/north [m]
+    heading: np.ndarray  # (D,) float64 [rad], counter-clockwise from east
+    velocity: np.ndarray  # (D, 2) float64, east/north [m/s]
+    length: np.ndarray  # (D,) float64 [m]
+    width: np.ndarray  # (D,) float64 [m]
+    height: np.ndarray  # (D,) float64 [m]
+    classes: np.ndarray  # (D,) int8, values of ObjectClass
+    score: np.ndarray  # (D,) float64 detector confidence in [0.01, 1]
+    truth_id: np.ndarray  # (D,) int64 id of the road user detected, -1 for a false alarm (privileged)
+
+    def __len__(self) -> int:
+        return int(self.score.shape[0])
+
+    @property
+    def speed(self) -> np.ndarray:
+        """(D,) float64 [m/s]."""
+        return np.hypot(self.velocity[:, 0], self.velocity[:, 1])
+
+    def corners(self) -> np.ndarray:
+        """(D, 4, 2) box corners, counter-clockwise from the front-left [m]."""
+        return box_corners(self.position, self.heading, self.length, self.width)
+
+    @staticmethod
+    def empty(time_s: float) -> "Detections":
+        z = np.zeros(0)
+        return Detections(time_s, np.zeros((0, 2)), z, np.zeros((0, 2)), z, z, z,
+                          np.zeros(0, dtype=np.int8), z, np.zeros(0, dtype=np.int64))
+
+
+class RsuSensor:
+    """A roadside lidar + detector at a fixed pose; see the module docstring for the model."""
+
+    def __init__(self, config: RsuSensorConfig, occluders: tuple[Occluder, ...] | list[Occluder] = ()):
+        self.config = config
+        self.origin = np.asarray(config.position_m, dtype=np.float64)  # (2,) [m]
+        self.facing_rad = float(np.deg2rad(config.facing_deg))
+        self.half_fov_rad = float(np.deg2rad(config.fov_deg) / 2)
+        # static walls are fixed for the scenario: build them once
+        self.static_walls = occluder_walls(occluders) if config.occluders_block else occluder_walls(())
+
+    # ------------------------------------------------------------------ deterministic parts
+    def ranges(self, snapshot: Snapshot) -> np.ndarray:
+        """(N,) distance from the sensor to each box centre [m]."""
+        d = snapshot.position - self.origin
+        return np.hypot(d[:, 0], d[:, 1])
+
+    def in_coverage(self, snapshot: Snapshot) -> np.ndarray:
+        """(N,) bool: box centre within range and the horizontal field of view."""
+        d = snapshot.position - self.origin
+        bearing = np.arctan2(d[:, 1], d[:, 0])
+        in_fov = np.abs(wrap_angle(bearing - self.facing_rad)) <= self.half_fov_rad + 1e-12
+        return (self.ranges(snapshot) <= self.config.range_m) & (in_fov | (self.config.fov_deg >= 360.0))
+
+    def walls(self, snapshot: Snapshot) -> Walls:
+        """Static occluder walls plus, if configured, this instant's vehicle boxes."""
+        if not self.config.vehicles_occlude:
+            return self.static_walls
+        return Walls.concat(self.static_walls,
+                            vehicle_walls(snapshot, self.config.occluding_vehicle_min_height_m))
+
+    def visible_fraction(self, snapshot: Snapshot) -> np.ndarray:
+        """(N,) fraction of each road user's sample points in line of sight, 0 outside coverage."""
+        frac = np.zeros(len(snapshot))
+        cover = self.in_coverage(snapshot)
+        if cover.any():
+            rows = np.flatnonzero(cover)
+            walls = self.walls(snapshot)
+            # remap wall owners to the covered subset so own walls are skipped
+            remap = np.full(len(snapshot) + 1, -1, dtype=np.int64)
+            remap[rows] = np.arange(len(rows))
+            walls = Walls(walls.start, walls.end, walls.height, remap[walls.owner])
+            points = sample_points(snapshot)[rows]
+            frac[rows] = visible_fraction(self.origin, self.config.mount_height_m, points,
+                                          TARGET_POINT_HEIGHT_FRAC * snapshot.height[rows], walls)
+        return frac
+
+    def visible(self, snapshot: Snapshot) -> np.ndarray:
+        """(N,) bool: the detector could report this road user (covered and enough in sight)."""
+        return self.visible_fraction(snapshot) >= max(self.config.min_visible_fraction, 1e-9)
+
+    def detection_probability(self, snapshot: Snapshot, visible_frac: np.ndarray | None = None) -> np.ndarray:
+        """(N,) probability that each road user is detected in one scan."""
+        c = self.config
+        frac = self.visible_fraction(snapshot) if visible_frac is None else visible_frac
+        logistic = 1.0 / (1.0 + np.exp((self.ranges(snapshot) - c.detect_half_range_m) / c.detect_falloff_m))
+        factor = np.asarray(c.class_detect_factor)[snapshot.classes.astype(np.int64)]
+        p = c.detect_prob_max * factor * frac * logistic
+        return np.where(frac >= max(c.min_visible_fraction, 1e-9), p, 0.0)
+
+    # ------------------------------------------------------------------ one scan
+    def sense(self, snapshot: Snapshot, rng: np.random.Generator) -> Detections:
+        """The detector's output for one scan of ``snapshot``; all randomness from ``rng``."""
+        c = self.config
+        n = len(snapshot)
+        p = self.detection_probability(snapshot)
+        # draw for every row, detected or not, so one target's fate does not shift the
+        # random stream of the others (common random numbers across configs)
+        u_detect = rng.random(n)
+        noise_pos = rng.standard_normal((n, 2))
+        noise_head = rng.standard_normal(n)
+        u_flip = rng.random(n)
+        noise_vel = rng.standard_normal((n, 2))
+        noise_size = rng.standard_normal((n, 3))
+        noise_score = rng.standard_normal(n)
+        u_confuse = rng.random(n)
+        confuse_pick = rng.integers(0, 2, size=n)
+
+        rows = np.flatnonzero(u_detect < p)
+        grow = 1.0 + c.noise_growth_per_100m * self.ranges(snapshot)[rows] / 100.0
+        heading = snapshot.heading[rows]
+        along, across = unit(heading), unit(heading + np.pi / 2)
+        offset = (noise_pos[rows, :1] * c.position_sigma_long_m * along
+                  + noise_pos[rows, 1:] * c.position_sigma_lat_m * across) * grow[:, None]
+        det_heading = heading + noise_head[rows] * c.heading_sigma_rad * grow
+        det_heading = wrap_angle(det_heading + np.where(u_flip[rows] < c.heading_flip_prob, np.pi, 0.0))
+        size = np.stack([snapshot.length[rows], snapshot.width[rows], snapshot.height[rows]], axis=1)
+        size = np.maximum(size * (1.0 + noise_size[rows] * c.size_sigma_frac * grow[:, None]), MIN_SIZE_M)
+        score = np.clip(p[rows] + noise_score[rows] * c.score_sigma, MIN_SCORE, 1.0)
+        classes = self._confuse(snapshot.classes[rows], u_confuse[rows] < c.class_confusion_prob,
+                                confuse_pick[rows])
+        true = Detections(
+            time_s=float(snapshot.time_s),
+            position=snapshot.position[rows] + offset,
+            heading=det_heading,
+            velocity=snapshot.velocity[rows] + noise_vel[rows] * c.velocity_sigma_mps,
+            length=size[:, 0], width=size[:, 1], height=size[:, 2],
+            classes=classes, score=score, truth_id=snapshot.ids[rows].astype(np.int64),
+        )
+        return self._shuffle(self._concat(true, self._false_alarms(snapshot.time_s, rng)), rng)
+
+    @staticmethod
+    def _confuse(classes: np.ndarray, confused: np.ndarray, pick: np.ndarray) -> np.ndarray:
+        """Replace confused classes by one of the two other detected classes."""
+        out = classes.astype(np.int8).copy()
+        for i in np.flatnonzero(confused):
+            others = DETECTED_CLASSES[DETECTED_CLASSES != out[i]]
+            out[i] = others[pick[i] % len(others)]
+        return out
+
+    def _false_alarms(self, time_s: float, rng: np.random.Generator) -> Detections:
+        """Poisson-many phantom boxes, uniform over the covered sector's area."""
+        c = self.config
+        k = int(rng.poisson(c.false_alarms_per_scan))
+        if k == 0:
+            return Detections.empty(float(time_s))
+        r = c.range_m * np.sqrt(rng.random(k))  # sqrt: uniform per unit area, not per metre
+        half = np.pi if c.fov_deg >= 360.0 else self.half_fov_rad
+        bearing = self.facing_rad + (rng.random(k) * 2.0 - 1.0) * half
+        kind = rng.choice(len(DETECTED_CLASSES), size=k, p=FALSE_ALARM_CLASS_WEIGHTS)
+        size = TYPICAL_SIZE_M[kind] * (1.0 + 0.1 * rng.standard_normal((k, 3)))
+        return Detections(
+            time_s=float(time_s),
+            position=self.origin + r[:, None] * unit(bearing),
+            heading=wrap_angle(rng.random(k) * 2.0 * np.pi),
+            velocity=rng.standard_normal((k, 2)) * FALSE_ALARM_SPEED_SIGMA_MPS,
+            length=np.maximum(size[:, 0], MIN_SIZE_M), width=np.maximum(size[:, 1], MIN_SIZE_M),
+            height=np.maximum(size[:, 2], MIN_SIZE_M), classes=DETECTED_CLASSES[kind],
+            score=np.clip(rng.random(k) * c.false_alarm_score_max, MIN_SCORE, 1.0),
+            truth_id=np.full(k, -1, dtype=np.int64),
+        )
+
+    @staticmethod
+    def _concat(a: Detections, b: Detections) -> Detections:
+        if len(b) == 0:
+            return a
+        return Detections(a.time_s, *(np.concatenate([getattr(a, f), getattr(b, f)]) for f in
+                                      ("position", "heading", "velocity", "length", "width",
+                                       "height", "classes", "score", "truth_id")))
+
+    @staticmethod
+    def _shuffle(d: Detections, rng: np.random.Generator) -> Detections:
+        order = rng.permutation(len(d))
+        return Detections(d.time_s, *(getattr(d, f)[order] for f in
+                                      ("position", "heading", "velocity", "length", "width",
+                                       "height", "classes", "score", "truth_id")))

@@ -1,0 +1,102 @@
+"""Geometry helpers: frames, boxes, overlap, IoU, segments, polygons."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from coopdrive import geometry as g
+from coopdrive.sim.truth import Snapshot
+
+
+def test_wrap_angle_range():
+    a = np.array([-7.0, -np.pi, 0.0, np.pi, 3 * np.pi + 0.1])
+    w = g.wrap_angle(a)
+    assert np.all(w >= -np.pi) and np.all(w < np.pi)
+    np.testing.assert_allclose(np.cos(w), np.cos(a), atol=1e-12)
+
+
+def test_world_to_ego_frame_is_x_forward_y_left():
+    ego, heading = np.array([10.0, 5.0]), np.pi / 2  # facing north
+    pts = np.array([[10.0, 8.0], [7.0, 5.0]])  # 3 m ahead, 3 m to the left (west)
+    np.testing.assert_allclose(g.world_to_frame(pts, ego, heading), [[3.0, 0.0], [0.0, 3.0]], atol=1e-12)
+    np.testing.assert_allclose(g.frame_to_world(g.world_to_frame(pts, ego, heading), ego, heading), pts)
+    assert g.heading_to_frame(np.array([np.pi]), heading)[0] == pytest.approx(np.pi / 2)
+
+
+def test_rotation_matrices_match_rotate():
+    angles = np.array([0.3, -1.2])
+    v = np.array([1.0, 2.0])
+    np.testing.assert_allclose(g.rotation(angles) @ v, np.stack([g.rotate(v, a) for a in angles]))
+
+
+def test_box_corners_match_snapshot_corners():
+    rng = np.random.default_rng(0)
+    n = 5
+    snap = Snapshot(0.0, np.arange(n), np.zeros(n, np.int8), rng.normal(size=(n, 2)), rng.normal(size=n),
+                    np.zeros((n, 2)), rng.uniform(1, 5, n), rng.uniform(1, 2, n), np.ones(n), ())
+    np.testing.assert_allclose(g.box_corners(snap.position, snap.heading, snap.length, snap.width), snap.corners())
+    assert np.all(g.polygon_area(snap.corners()) > 0)  # counter-clockwise
+
+
+def _box(x, y, h=0.0, length=4.0, width=2.0):
+    return g.box_corners(np.array([[x, y]]), np.array([h]), np.array([length]), np.array([width]))
+
+
+def test_sat_overlap_cases():
+    a = _box(0, 0)
+    others = np.concatenate([_box(3.9, 0), _box(4.1, 0), _box(0, 1.9), _box(2.5, 2.5, np.pi / 4), _box(3.5, 3.5, np.pi / 4)])
+    np.testing.assert_array_equal(g.boxes_overlap(a, others)[0], [True, False, True, True, False])
+
+
+def test_iou_known_values():
+    a = _box(0, 0)
+    np.testing.assert_allclose(g.box_iou(a, a), [[1.0]])
+    np.testing.assert_allclose(g.box_iou(a, _box(2, 0)), [[1 / 3]])  # half overlap: 4 / (8 + 8 - 4)
+    np.testing.assert_allclose(g.box_iou(a, _box(10, 0)), [[0.0]])
+    sq = _box(0, 0, 0.0, 2.0, 2.0)
+    diamond = _box(0, 0, np.pi / 4, 2.0, 2.0)  # a square and itself turned 45 deg: octagon
+    octagon = 8 * (np.sqrt(2) - 1)  # area of the regular octagon inscribed
+    np.testing.assert_allclose(g.box_intersection_area(sq, diamond), [[octagon]], rtol=1e-9)
+    # 3D: same footprint, heights 1 and 2 -> IoU 1/2
+    np.testing.assert_allclose(g.box_iou(a, a, np.array([1.0]), np.array([2.0])), [[0.5]])
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.floats(-3, 3), st.floats(-3, 3), st.floats(-np.pi, np.pi), st.floats(0.5, 5), st.floats(0.5, 3))
+def test_iou_symmetric_bounded_and_consistent_with_sat(x, y, h, length, width):
+    a, b = _box(0, 0, 0.3), _box(x, y, h, length, width)
+    iou_ab, iou_ba = g.box_iou(a, b)[0, 0], g.box_iou(b, a)[0, 0]
+    assert 0.0 <= iou_ab <= 1.0 + 1e-9
+    assert iou_ab == pytest.approx(iou_ba, abs=1e-9)
+    if iou_ab > 1e-6:
+        assert g.boxes_overlap(a, b)[0, 0]
+
+
+def test_segment_hits_fraction_and_misses():
+    t = g.segment_hits(np.array([[0.0, 0.0], [0.0, 0.0]]), np.array([[10.0, 0.0], [0.0, 10.0]]),
+                       np.array([[4.0, -1.0]]), np.array([[4.0, 1.0]]))
+    assert t[0, 0] == pytest.approx(0.4)
+    assert np.isinf(t[1, 0])
+    assert g.segments_intersect(np.array([[0.0, 0.0]]), np.array([[10.0, 0.0]]),
+                                np.array([[4.0, -1.0]]), np.array([[4.0, 1.0]]))[0, 0]
+
+
+def test_ray_hits_in_direction_units():
+    s = g.ray_hits(np.array([0.0, 0.0]), np.array([[2.0, 0.0], [-1.0, 0.0]]),
+                   np.array([[4.0, -1.0]]), np.array([[4.0, 1.0]]))
+    assert s[0, 0] == pytest.approx(2.0)  # 2 direction-lengths = 4 m
+    assert np.isinf(s[1, 0])
+
+
+def test_points_in_l_shaped_polygon():
+    poly = np.array([[0, 0], [4, 0], [4, 1], [1, 1], [1, 4], [0, 4]], dtype=float)
+    pts = np.array([[0.5, 0.5], [3.5, 0.5], [0.5, 3.5], [2.0, 2.0], [5.0, 0.5]])
+    np.testing.assert_array_equal(g.points_in_polygon(pts, poly), [True, True, True, False, False])
+
+
+def test_polygon_edges_owner():
+    s, e, owner = g.polygon_edges([_box(0, 0)[0], _box(5, 0)[0]])
+    assert s.shape == (8, 2) and e.shape == (8, 2)
+    np.testing.assert_array_equal(owner, [0, 0, 0, 0, 1, 1, 1, 1])
+    np.testing.assert_allclose(e[3], s[0])  # closed
