@@ -1,0 +1,251 @@
+"""Encode and decode J2735 MessageFrames carrying an SDSM, a BSM or a MAP, in UPER and
+in JSON (X.697 JER), with validation on both sides.
+
+The modules are compiled by asn1tools once per process (:func:`uper`, :func:`jer`).
+Values are asn1tools' Python form of the J2735 members (raw integers, enumeration
+names); :mod:`coopdrive.v2x.sdsm` and friends convert them to SI objects.
+
+- Before encoding, :func:`validate` checks every type, range and size and names the
+  field of the first bad value; so asn1tools never sees a value it would wrap.
+- After decoding, the same check runs on the decoded value (UPER is not
+  self-describing: wrong bytes can decode "successfully"), unknown extension values are
+  rejected, and a frame must not carry trailing bytes.
+- Every failure is a :class:`~coopdrive.v2x.errors.V2XError`; nothing else escapes.
+
+A UPER MessageFrame is ``[ext bit, messageId:15][length determinant][payload octets]``:
+2 bytes, then 1 length byte for payloads under 128 bytes (2 under 16384), then the
+payload, so its size follows from the payload's exactly (:func:`frame_bytes`).
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import asn1tools
+
+from coopdrive.v2x.errors import V2XDecodeError, V2XError, V2XValueError
+from coopdrive.v2x.schema import module_paths, schema
+
+# Low-level exceptions asn1tools (and bitstruct under it) can raise on malformed input;
+# RuntimeError covers its unsupported-feature errors (e.g. huge extension lengths).
+_DECODE_FAILURES = (asn1tools.Error, ValueError, IndexError, KeyError, TypeError,
+                    AttributeError, OverflowError, RuntimeError, UnicodeDecodeError)
+
+
+@dataclass(frozen=True)
+class MessageKind:
+    """One J2735 message the stack carries."""
+
+    name: str  # short name used by the CLI: "sdsm", "bsm", "map"
+    type_name: str  # the ASN.1 type
+    message_id: int  # the J2735 DSRCmsgID in the MessageFrame
+    title: str  # human name
+
+
+KINDS: dict[str, MessageKind] = {
+    k.name: k
+    for k in (
+        MessageKind("sdsm", "SensorDataSharingMessage", 41, "SDSM"),
+        MessageKind("bsm", "BasicSafetyMessage", 20, "BSM"),
+        MessageKind("map", "MapData", 18, "MAP"),
+    )
+}
+_BY_ID = {k.message_id: k for k in KINDS.values()}
+
+
+def kind_of(name: str) -> MessageKind:
+    """The :class:`MessageKind` called ``name`` (``sdsm``, ``bsm`` or ``map``)."""
+    try:
+        return KINDS[name]
+    except KeyError:
+        raise V2XValueError(f"message kind {name!r} is not one of {', '.join(KINDS)}") from None
+
+
+@functools.cache
+def uper() -> asn1tools.compiler.Specification:
+    """The project's modules compiled for UPER, once per process."""
+    return asn1tools.compile_files([str(p) for p in module_paths()], "uper")
+
+
+@functools.cache
+def jer() -> asn1tools.compiler.Specification:
+    """The project's modules compiled for JSON encoding rules (X.697), once per process."""
+    return asn1tools.compile_files([str(p) for p in module_paths()], "jer")
+
+
+def validate(kind: str, value: Any) -> int:
+    """Check ``value`` as message ``kind``; return its UPER payload size in bits."""
+    bits = schema().check(kind_of(kind).type_name, value)
+    if bits is None:  # extension additions present: measure by encoding
+        bits = 8 * len(uper().encode(kind_of(kind).type_name, value))
+    return bits
+
+
+def frame_bytes(payload_bytes: int) -> int:
+    """Bytes of a UPER MessageFrame carrying a payload of ``payload_bytes`` octets."""
+    if payload_bytes < 128:
+        return 3 + payload_bytes
+    if payload_bytes < 16384:
+        return 4 + payload_bytes
+    raise V2XValueError(f"payload of {payload_bytes} bytes needs a fragmented length; at most 16383")
+
+
+def payload_bytes_of(bits: int) -> int:
+    """Octets of a complete UPER encoding of ``bits`` bits (at least one, X.691 11.1)."""
+    return max(1, math.ceil(bits / 8))
+
+
+# --------------------------------------------------------------------------- UPER
+def encode_payload(kind: str, value: Any) -> bytes:
+    """The UPER encoding of message ``kind`` (no frame), after validation."""
+    k = kind_of(kind)
+    validate(kind, value)
+    try:
+        return uper().encode(k.type_name, value)
+    except asn1tools.Error as e:
+        raise V2XValueError(f"{k.title}: cannot encode: {e}") from None
+
+
+def encode(kind: str, value: Any) -> bytes:
+    """The UPER MessageFrame carrying message ``kind`` with ``value``."""
+    payload = encode_payload(kind, value)
+    return wrap(kind, payload)
+
+
+def wrap(kind: str, payload: bytes) -> bytes:
+    """The UPER MessageFrame around an already encoded ``payload``."""
+    frame_bytes(len(payload))  # rejects payloads that need fragmentation
+    return uper().encode("MessageFrame", {"messageId": kind_of(kind).message_id, "value": payload})
+
+
+def unwrap(data: bytes, kind: str | None = None) -> tuple[MessageKind, bytes]:
+    """Split a UPER MessageFrame into (kind, payload octets); ``kind`` checks the id."""
+    if not isinstance(data, (bytes, bytearray)):
+        raise V2XDecodeError(f"MessageFrame: expected bytes, got {type(data).__name__}")
+    if len(data) < 3:
+        raise V2XDecodeError(f"MessageFrame: {len(data)} bytes is too short (a frame has at least 3)")
+    try:
+        frame = uper().decode("MessageFrame", bytes(data))
+    except _DECODE_FAILURES as e:
+        raise V2XDecodeError(f"MessageFrame: not a valid UPER frame ({_reason(e)})") from None
+    if data[0] & 0x80:
+        raise V2XDecodeError("MessageFrame: extension bit set; no J2735 frame uses extensions")
+    payload = frame["value"]
+    expected = frame_bytes(len(payload)) if len(payload) < 16384 else None
+    if expected is None or expected != len(data):
+        raise V2XDecodeError(
+            f"MessageFrame: {len(data)} bytes but the frame declares a "
+            f"{len(payload)}-byte payload ({expected} bytes in all)"
+        )
+    msg_id = frame["messageId"]
+    found = _BY_ID.get(msg_id)
+    if found is None:
+        known = ", ".join(f"{k.message_id} ({k.title})" for k in _BY_ID.values())
+        raise V2XDecodeError(f"messageId={msg_id} is not one of {known}")
+    if kind is not None and found.name != kind_of(kind).name:
+        want = kind_of(kind)
+        raise V2XDecodeError(
+            f"messageId={msg_id} carries a {found.title}, expected a {want.title} ({want.message_id})"
+        )
+    return found, payload
+
+
+def decode_payload(kind: str, payload: bytes) -> dict[str, Any]:
+    """Decode and validate the UPER encoding of message ``kind`` (no frame)."""
+    k = kind_of(kind)
+    if not payload:
+        raise V2XDecodeError(f"{k.title}: empty payload")
+    try:
+        value = uper().decode(k.type_name, bytes(payload))
+    except _DECODE_FAILURES as e:
+        raise V2XDecodeError(f"{k.title}: not a valid UPER {k.type_name} ({_reason(e)})") from None
+    bits = _check_decoded(k, value)
+    if bits is not None and payload_bytes_of(bits) != len(payload):
+        raise V2XDecodeError(
+            f"{k.title}: the payload has {len(payload)} bytes but its content takes "
+            f"{payload_bytes_of(bits)} ({bits} bits)"
+        )
+    return value
+
+
+def decode(data: bytes, kind: str | None = None) -> tuple[str, dict[str, Any]]:
+    """Decode a UPER MessageFrame; return (kind name, validated message value)."""
+    k, payload = unwrap(data, kind)
+    return k.name, decode_payload(k.name, payload)
+
+
+def _check_decoded(k: MessageKind, value: Any) -> int | None:
+    try:
+        return schema().check(k.type_name, value)
+    except V2XValueError as e:
+        raise V2XDecodeError(f"{k.title}: decoded value is invalid: {e}", e.path) from None
+
+
+def _reason(e: BaseException) -> str:
+    text = str(e).strip() or type(e).__name__
+    return text.splitlines()[0][:200]
+
+
+# --------------------------------------------------------------------------- JSON
+def to_json(kind: str, value: Any, indent: int | None = None) -> str:
+    """The message as JSON: ``{"messageId": id, "value": <X.697 JER of the message>}``.
+
+    J2735 member names and raw integers; OCTET and BIT STRINGs are hex, as in JER.
+    ``indent=None`` gives the compact form whose length is the JSON size.
+    """
+    k = kind_of(kind)
+    validate(kind, value)
+    try:
+        body = jer().encode(k.type_name, value)
+    except asn1tools.Error as e:
+        raise V2XValueError(f"{k.title}: cannot encode as JSON: {e}") from None
+    text = '{"messageId":%d,"value":%s}' % (k.message_id, body.decode())
+    if indent is None:
+        return text
+    return json.dumps(json.loads(text), indent=indent)
+
+
+def json_bytes(kind: str, value: Any) -> int:
+    """Bytes of the compact JSON form of the message (UTF-8)."""
+    return len(to_json(kind, value).encode())
+
+
+def from_json(text: str | bytes, kind: str | None = None) -> tuple[str, dict[str, Any]]:
+    """Parse JSON written by :func:`to_json` (or a bare message object if ``kind`` is given)."""
+    try:
+        doc = json.loads(text)
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise V2XDecodeError(f"JSON: not valid JSON ({e})") from None
+    if isinstance(doc, dict) and set(doc) == {"messageId", "value"}:
+        msg_id = doc["messageId"]
+        found = _BY_ID.get(msg_id) if isinstance(msg_id, int) and not isinstance(msg_id, bool) else None
+        if found is None:
+            known = ", ".join(f"{k.message_id} ({k.title})" for k in _BY_ID.values())
+            raise V2XDecodeError(f"messageId={msg_id!r} is not one of {known}")
+        if kind is not None and found.name != kind_of(kind).name:
+            raise V2XDecodeError(
+                f"messageId={msg_id} carries a {found.title}, expected a {kind_of(kind).title}"
+            )
+        body = doc["value"]
+    elif kind is not None:
+        found, body = kind_of(kind), doc
+    else:
+        raise V2XDecodeError('JSON: expected {"messageId": ..., "value": {...}}')
+    try:
+        value = jer().decode(found.type_name, json.dumps(body).encode())
+    except _DECODE_FAILURES as e:
+        raise V2XDecodeError(f"{found.title}: JSON does not match {found.type_name} ({_reason(e)})") from None
+    try:
+        schema().check(found.type_name, value)
+    except V2XValueError as e:
+        raise V2XDecodeError(f"{found.title}: {e}", e.path) from None
+    return found.name, value
+
+
+def describe_error(e: V2XError) -> str:
+    """One line for a user: the message without the exception class."""
+    return str(e).splitlines()[0] if str(e) else type(e).__name__

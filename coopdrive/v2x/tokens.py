@@ -1,0 +1,124 @@
+"""The planner's V2X input: 13-dim object tokens in the receiver's frame.
+
+Each decoded SDSM object becomes
+
+    v = [x, y, z, l, w, h, sin(theta), cos(theta), vx, vy, c_veh, c_ped, c_cyc]
+
+in the receiver (ego) frame: x forward, y left, z up [m]; l, w, h [m]; theta the
+object's heading relative to the ego's; (vx, vy) the object's ground velocity [m/s]
+rotated into the ego frame; a one-hot class (animal and unknown objects have all three
+zeros). The ego places objects with its *own* pose estimate (e.g. noisy GNSS), so its
+pose error shows up in the tokens, as it would on a real vehicle:
+
+    refPos + offsets (ENU at refPos) -> world ENU (pymap3d, exact) -> minus ego position,
+    rotated by minus ego heading.
+
+Rules (documented defaults):
+
+- sizes absent from the message take :data:`CLASS_DEFAULT_SIZE` of the object's class
+  (a decoded size of 0 counts as absent);
+- an unavailable speed counts as 0 and an unavailable heading as the ego's heading;
+- with ``extrapolate``, positions move by the velocity over the object's age
+  ``now - (time stamp + measurementTime)``; a message without a complete time stamp has
+  age 0; objects older than ``max_age_s`` or farther than ``max_range_m`` are dropped;
+- the same (sender, objectID) seen in several messages keeps its newest measurement;
+- the ``max_tokens`` nearest objects are kept, nearest first; rows after them are
+  zeros with ``mask`` False.
+"""
+
+from __future__ import annotations
+
+import math
+from datetime import datetime
+from typing import Iterable, NamedTuple
+
+import numpy as np
+
+from coopdrive.v2x.config import TokenConfig
+from coopdrive.v2x.geodesy import GeoOrigin, Pose
+from coopdrive.v2x.messages import ObjectClass, Sdsm
+
+TOKEN_FEATURES = ("x", "y", "z", "l", "w", "h", "sin", "cos", "vx", "vy", "c_veh", "c_ped", "c_cyc")
+TOKEN_DIM = len(TOKEN_FEATURES)  # 13
+
+CLASS_DEFAULT_SIZE: dict[ObjectClass, tuple[float, float, float]] = {
+    ObjectClass.VEHICLE: (4.5, 1.8, 1.5),  # [m] length, width, height of a passenger car
+    ObjectClass.PEDESTRIAN: (0.5, 0.5, 1.7),
+    ObjectClass.CYCLIST: (1.8, 0.6, 1.7),
+    ObjectClass.ANIMAL: (1.2, 0.5, 1.0),
+    ObjectClass.UNKNOWN: (1.0, 1.0, 1.0),
+}
+_ONE_HOT = {ObjectClass.VEHICLE: 10, ObjectClass.PEDESTRIAN: 11, ObjectClass.CYCLIST: 12}
+
+
+class ObjectTokens(NamedTuple):
+    """Tokens of one receiver at one instant."""
+
+    tokens: np.ndarray  # (M, 13) float32, nearest first, zero rows after the last object
+    mask: np.ndarray  # (M,) bool, True for filled rows
+    keys: tuple[tuple[bytes, int], ...]  # (sourceID, objectID) of the filled rows
+
+
+def message_time_s(msg: Sdsm, epoch: datetime) -> float | None:
+    """[s] simulation time of the message's time stamp (None if incomplete)."""
+    if msg.header.time_utc is None:
+        return None
+    return (msg.header.time_utc - epoch).total_seconds()
+
+
+def object_tokens(messages: Iterable[Sdsm], ego: Pose, origin: GeoOrigin, now_s: float,
+                  config: TokenConfig, epoch: datetime) -> ObjectTokens:
+    """Tokens of every object in ``messages`` for a receiver at pose ``ego``.
+
+    ``origin`` is the scenario's geo origin (the world frame's); ``epoch`` the wall-clock
+    time of simulation time 0 (``coopdrive.v2x.writer.sim_epoch(sdsm_config)``).
+    """
+    rows: dict[tuple[bytes, int], tuple[float, np.ndarray]] = {}
+    cos_e, sin_e = math.cos(ego.heading_rad), math.sin(ego.heading_rad)
+    for msg in messages:
+        if not msg.objects:
+            continue
+        h = msg.header
+        ref = GeoOrigin(h.ref_lat_deg, h.ref_lon_deg, origin.alt_m if h.ref_alt_m is None else h.ref_alt_m)
+        objs = msg.objects
+        east = np.array([o.east_m for o in objs])
+        north = np.array([o.north_m for o in objs])
+        up = np.array([0.0 if o.up_m is None else o.up_m for o in objs])
+        wx, wy, wz = (np.atleast_1d(a) for a in ref.enu_to_enu(origin, east, north, up))
+        stamp = message_time_s(msg, epoch)
+        for i, o in enumerate(objs):
+            measured = now_s if stamp is None else stamp + o.time_offset_s
+            age = now_s - measured
+            if age > config.max_age_s:
+                continue
+            vx, vy = o.velocity_en
+            px, py = float(wx[i]), float(wy[i])
+            if config.extrapolate:
+                px, py = px + vx * age, py + vy * age
+            dx, dy = px - ego.x_m, py - ego.y_m
+            x = cos_e * dx + sin_e * dy
+            y = -sin_e * dx + cos_e * dy
+            if math.hypot(x, y) > config.max_range_m:
+                continue
+            key = (h.source_id, o.object_id)
+            if key in rows and rows[key][0] >= measured:
+                continue
+            length, width, height = CLASS_DEFAULT_SIZE[o.object_class]
+            length = o.length_m if o.length_m else length
+            width = o.width_m if o.width_m else width
+            height = o.height_m if o.height_m else height
+            rel = 0.0 if o.heading_rad is None else o.heading_rad - ego.heading_rad
+            token = np.zeros(TOKEN_DIM, dtype=np.float64)
+            token[:10] = (x, y, float(wz[i]) - ego.z_m, length, width, height, math.sin(rel),
+                          math.cos(rel), cos_e * vx + sin_e * vy, -sin_e * vx + cos_e * vy)
+            if o.object_class in _ONE_HOT:
+                token[_ONE_HOT[o.object_class]] = 1.0
+            rows[key] = (measured, token)
+    ordered = sorted(rows.items(), key=lambda kv: (math.hypot(kv[1][1][0], kv[1][1][1]), kv[0]))
+    ordered = ordered[: config.max_tokens]
+    tokens = np.zeros((config.max_tokens, TOKEN_DIM), dtype=np.float32)  # (M, 13)
+    mask = np.zeros(config.max_tokens, dtype=bool)  # (M,)
+    for j, (_, (_, token)) in enumerate(ordered):
+        tokens[j] = token
+        mask[j] = True
+    return ObjectTokens(tokens, mask, tuple(k for k, _ in ordered))

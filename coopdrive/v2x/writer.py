@@ -1,0 +1,164 @@
+"""An RSU's SDSM source: reference position, message counter and clock, and the packer
+that fits the highest-priority objects into a byte budget with exact UPER sizes."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from datetime import datetime, timedelta
+from typing import Sequence
+
+import numpy as np
+
+from coopdrive.v2x import codec, units as U
+from coopdrive.v2x.config import SdsmConfig
+from coopdrive.v2x.errors import V2XValueError
+from coopdrive.v2x.geodesy import GeoOrigin
+from coopdrive.v2x.messages import DetectedObject, ObjectClass, SdsmHeader
+from coopdrive.v2x.schema import schema
+from coopdrive.v2x.sdsm import header_to_j2735, object_to_j2735, utc_ms
+
+
+def sim_epoch(config: SdsmConfig) -> datetime:
+    """Wall-clock UTC time of simulation time 0 (``config.epoch_utc``), timezone-aware."""
+    return utc_ms(datetime.fromisoformat(config.epoch_utc))
+
+
+@dataclass(frozen=True)
+class Packed:
+    """A frame the packer built: its bytes and which offered objects it carries."""
+
+    frame: bytes  # the UPER MessageFrame
+    items: tuple[int, ...]  # indices into the offered (priority-ordered) list
+
+
+class SdsmWriter:
+    """An RSU's SDSM source: fixed reference position, message counter, clock.
+
+    ``origin`` is the scenario's geo origin; ``position_m`` the sender's world (ENU)
+    position, used as refPos after J2735 quantisation (offsets are computed from the
+    transmitted refPos, so a receiver reconstructs the same points).
+    """
+
+    def __init__(self, config: SdsmConfig, origin: GeoOrigin, position_m: Sequence[float],
+                 source_id: bytes, msg_count: int = 0) -> None:
+        if len(source_id) != 4:
+            raise V2XValueError(f"sourceID has {len(source_id)} bytes; allowed 4", "sourceID")
+        self.config = config
+        self.origin = origin
+        self.source_id = bytes(source_id)
+        self.msg_count = msg_count % 128
+        self.epoch = sim_epoch(config)
+        e, n, *rest = position_m
+        lat, lon, alt = origin.enu_to_geodetic(e, n, rest[0] if rest else 0.0)
+        qlat = U.LATITUDE.to_j2735(float(lat), "refPos.lat")
+        qlon = U.longitude_to_j2735(float(lon), "refPos.long")
+        qalt = U.ELEVATION.to_j2735(float(alt), "refPos.elevation")
+        self.ref = GeoOrigin(qlat * 1e-7, qlon * 1e-7, qalt * 0.1)
+
+    def utc(self, now_s: float) -> datetime:
+        """Wall-clock time of simulation time ``now_s``."""
+        return self.epoch + timedelta(seconds=now_s)
+
+    def offsets(self, x, y, z=0.0):
+        """(east, north, up) [m] offsets from refPos of world points (arrays allowed)."""
+        return self.origin.enu_to_enu(self.ref, x, y, z)
+
+    def header(self, now_s: float) -> SdsmHeader:
+        """The header of a message sent at ``now_s`` (the current message count)."""
+        sigma = self.config.ref_pos_sigma_m
+        return SdsmHeader(
+            msg_count=self.msg_count, source_id=self.source_id, time_utc=self.utc(now_s),
+            ref_lat_deg=self.ref.lat_deg, ref_lon_deg=self.ref.lon_deg, ref_alt_m=self.ref.alt_m,
+            equipment_type=self.config.equipment_type, semi_major_m=sigma, semi_minor_m=sigma,
+            orientation_rad=None, elevation_sigma_m=self.config.ref_elevation_sigma_m,
+        )
+
+    def objects_from_world(self, now_s: float, ids, classes, position, velocity, heading, length,
+                           width, height, measured_s=None, pos_sigma_m=None, speed_sigma_mps=None,
+                           heading_sigma_rad=None, class_confidence=None) -> list[DetectedObject]:
+        """Detected objects from world-frame tracks (arrays of N rows, priority order kept).
+
+        ``position`` (N, 2) or (N, 3) [m]; ``velocity`` (N, 2) [m/s] east/north (its norm
+        is the speed); ``heading`` (N,) [rad] CCW from east; sizes (N,) [m];
+        ``measured_s`` (N,) simulation times of the measurements (default ``now_s``);
+        sigmas and class confidence: scalars or (N,) arrays, None for unavailable.
+        """
+        pos = np.asarray(position, dtype=np.float64).reshape(len(ids), -1)  # (N, 2|3)
+        z = pos[:, 2] if pos.shape[1] > 2 else np.zeros(len(pos))
+        east, north, up = (np.atleast_1d(a) for a in self.offsets(pos[:, 0], pos[:, 1], z))
+        vel = np.asarray(velocity, dtype=np.float64).reshape(len(ids), 2)  # (N, 2)
+        speed = np.hypot(vel[:, 0], vel[:, 1])
+
+        def at(v, i):
+            return None if v is None else float(np.broadcast_to(np.asarray(v, dtype=np.float64), (len(ids),))[i])
+
+        out = []
+        for i in range(len(ids)):
+            measured = now_s if measured_s is None else at(measured_s, i)
+            out.append(DetectedObject(
+                object_id=int(ids[i]), object_class=ObjectClass(int(classes[i])),
+                east_m=float(east[i]), north_m=float(north[i]), up_m=float(up[i]),
+                speed_mps=float(speed[i]), heading_rad=float(heading[i]),
+                length_m=float(length[i]), width_m=float(width[i]), height_m=float(height[i]),
+                time_offset_s=measured - now_s, class_confidence=at(class_confidence, i),
+                pos_sigma_m=at(pos_sigma_m, i), speed_sigma_mps=at(speed_sigma_mps, i),
+                heading_sigma_rad=at(heading_sigma_rad, i),
+            ))
+        return out
+
+    def packer(self, now_s: float, objects: Sequence[DetectedObject]) -> "SdsmPacker":
+        """A packer for ``objects`` (highest priority first) at time ``now_s``."""
+        return SdsmPacker(self, now_s, objects)
+
+
+class SdsmPacker:
+    """Packs the highest-priority objects that fit a byte budget into one SDSM frame.
+
+    Objects are taken in priority order; one that does not fit is skipped and smaller
+    later ones may still go in; at most ``config.max_objects``. Sizes are exact: the
+    UPER bit count of the header plus each object's (UPER concatenates without
+    alignment), checked against the final encoding.
+    """
+
+    def __init__(self, writer: SdsmWriter, now_s: float, objects: Sequence[DetectedObject]) -> None:
+        self.writer = writer
+        self.content = writer.config.content
+        self.values = [object_to_j2735(o, self.content, f"objects[{i}]") for i, o in enumerate(objects)]
+        node = schema().node("DetectedObjectData")
+        self.bits = [node.check(v, f"objects[{i}]") for i, v in enumerate(self.values)]
+        self.header_value = header_to_j2735(writer.header(now_s))
+        self.header_bits = 0  # bits of the message without its objects (list length included)
+        if self.values:
+            one = codec.validate("sdsm", {**self.header_value, "objects": self.values[:1]})
+            self.header_bits = one - self.bits[0]
+
+    def __len__(self) -> int:
+        return len(self.values)
+
+    def frame_size(self, items: Sequence[int]) -> int:
+        """Exact bytes of the frame carrying the offered objects ``items``."""
+        bits = self.header_bits + sum(self.bits[i] for i in items)
+        return codec.frame_bytes(codec.payload_bytes_of(bits))
+
+    def pack(self, max_bytes: float) -> Packed | None:
+        """The frame with the best objects within ``max_bytes``, or None if none fits."""
+        if not self.values:
+            return None
+        chosen: list[int] = []
+        bits = self.header_bits
+        for i, b in enumerate(self.bits):
+            if len(chosen) == self.writer.config.max_objects:
+                break
+            if codec.frame_bytes(codec.payload_bytes_of(bits + b)) <= max_bytes:
+                chosen.append(i)
+                bits += b
+        if not chosen:
+            return None
+        value = {**self.header_value, "msgCnt": self.writer.msg_count,
+                 "objects": [self.values[i] for i in chosen]}
+        frame = codec.encode("sdsm", value)
+        expected = codec.frame_bytes(codec.payload_bytes_of(bits))
+        if len(frame) != expected:
+            raise RuntimeError(f"SDSM size {len(frame)} B differs from the computed {expected} B")
+        self.writer.msg_count = (self.writer.msg_count + 1) % 128
+        return Packed(frame, tuple(chosen))
