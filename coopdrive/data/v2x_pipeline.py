@@ -1,0 +1,187 @@
+"""The RSU -> ego V2X path, built from the V2X stack, for replaying logged track lists.
+
+A log keeps every RSU's full track list at send time (``rsu_tracks``), so a different
+budget, latency, object dropout or detection noise can be applied offline. This module
+is the path a track list takes, with the V2X engineer's parts:
+
+    tracks (world) -> DetectedObject offsets from the RSU's refPos (SdsmWriter)
+      -> SdsmPacker (exact UPER sizes, highest priority first, within the bucket)
+      -> Channel (rate slots, token bucket, latency, loss) -> ego inbox
+      -> decode_sdsm -> object_tokens (ego frame of the ego's pose estimate)
+
+:class:`ReplayContext` is what the path needs to know about a scenario (geo origin,
+RSU sites, channel, SDSM and token settings). The episode source provides it (it goes
+into the manifest under ``replay``), so offline replay needs no simulator. The
+synthetic source uses this same path online, which makes "replay with the logged
+settings reproduces the logged tokens" a test.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from coopdrive.config import from_dict
+from coopdrive.v2x.config import ChannelConfig, SdsmConfig, TokenConfig
+
+# The codec, channel and token modules are imported where they are used: reading a log
+# without replay never needs them (nor the ASN.1 compile they trigger).
+
+WORLD_GEO_ORIGIN = (42.30059, -83.69826, 250.0)  # (lat deg, lon deg, alt m): WorldConfig's default
+
+
+@dataclass(frozen=True)
+class RsuSite:
+    """One RSU as the SDSM path sees it."""
+
+    position_m: tuple[float, float, float] = (0.0, 0.0, 6.0)  # world east, north, up of the refPos [m]
+    source_id: str = "52535530"  # its 4-byte temporary id, hex
+
+    def __post_init__(self) -> None:
+        if len(self.position_m) != 3:
+            raise ValueError(f"RsuSite.position_m={self.position_m!r} must be (east, north, up) [m]")
+        if len(bytes.fromhex(self.source_id)) != 4:
+            raise ValueError(f"RsuSite.source_id={self.source_id!r} must be 4 bytes in hex")
+
+
+@dataclass(frozen=True)
+class ReplayContext:
+    """A scenario's V2X settings, as JSON in the manifest (``replay.<scenario>``)."""
+
+    geo_origin: tuple[float, float, float] = WORLD_GEO_ORIGIN  # (lat [deg], lon [deg], alt [m]) of the world origin
+    rsus: tuple[RsuSite, ...] = (RsuSite(),)  # RSU i of rsu_tracks.rsu == i, sender name "rsu_i"
+    channel: ChannelConfig = field(default_factory=ChannelConfig)  # the scenario's links as logged
+    sdsm: SdsmConfig = field(default_factory=SdsmConfig)  # what the RSUs write
+    tokens: TokenConfig = field(default_factory=TokenConfig)  # how the ego builds tokens
+
+    def to_dict(self) -> dict[str, Any]:
+        return _jsonable(dataclasses.asdict(self))
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> "ReplayContext":
+        return from_dict(cls, _from_json(dict(data)), source="manifest.json replay")
+
+
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {k: _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, float) and not np.isfinite(x):
+        return str(x)  # strict JSON has no inf: written as "inf", read back by _from_json
+    return x
+
+
+def _from_json(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {k: _from_json(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_from_json(v) for v in x]
+    if x in ("inf", "-inf"):
+        return float(x)
+    return x
+
+
+def order_tracks(tracks: Mapping[str, np.ndarray], ego_xy: np.ndarray) -> np.ndarray:
+    """Indices of ``tracks`` highest priority first.
+
+    The logged priority (the RSU policy's action) decides; tracks without one (NaN)
+    come last; ties go to the track nearest to any ego, then the smaller track id.
+    """
+    n = len(tracks["track_id"])
+    if n == 0:
+        return np.zeros(0, dtype=np.int64)
+    prio = np.asarray(tracks["priority"], dtype=np.float64)
+    prio = np.where(np.isnan(prio), -np.inf, prio)
+    xy = np.stack([tracks["x"], tracks["y"]], axis=-1)  # (n, 2)
+    ego_xy = np.asarray(ego_xy, dtype=np.float64).reshape(-1, 2)
+    dist = np.min(np.linalg.norm(xy[:, None, :] - ego_xy[None], axis=-1), axis=1) if len(ego_xy) else np.zeros(n)
+    return np.lexsort((np.asarray(tracks["track_id"]), dist, -prio))
+
+
+def tracks_to_objects(tracks: Mapping[str, np.ndarray], order: Sequence[int], writer: Any,
+                      send_time_s: float) -> list:
+    """Tracks (struct of arrays, world frame) -> SDSM DetectedObjects in ``order``, by the
+    writer's own conversion (``SdsmWriter.objects_from_world``)."""
+    idx = np.asarray(order, dtype=np.int64)
+    if len(idx) == 0:
+        return []
+    t = {k: np.asarray(v)[idx] for k, v in tracks.items()}
+    return writer.objects_from_world(
+        send_time_s, ids=t["track_id"] % 65536, classes=t["cls"],
+        position=np.stack([t["x"], t["y"], t["z"]], -1), velocity=np.stack([t["vx"], t["vy"]], -1),
+        heading=t["heading"], length=t["length"], width=t["width"], height=t["height"],
+        measured_s=t["send_time_s"], pos_sigma_m=np.maximum(t["sigma_x"], t["sigma_y"]),
+        speed_sigma_mps=t["sigma_speed"], heading_sigma_rad=t["sigma_heading"])
+
+
+class V2xPath:
+    """One episode's RSU -> ego path: writers, channel and each ego's inbox.
+
+    Call :meth:`send` for each RSU's new track list, then :meth:`receive` for each ego,
+    once per step, in time order.
+    """
+
+    def __init__(self, context: ReplayContext, channel: ChannelConfig | None = None,
+                 rng: np.random.Generator | None = None) -> None:
+        from coopdrive.v2x.channel import Channel
+        from coopdrive.v2x.geodesy import GeoOrigin
+        from coopdrive.v2x.writer import SdsmWriter
+
+        self.context = context
+        self.channel_config = channel or context.channel
+        lat, lon, alt = context.geo_origin
+        self.origin = GeoOrigin(float(lat), float(lon), float(alt))
+        self.channel = Channel(self.channel_config, rng if rng is not None else np.random.default_rng(0))
+        self.writers = [SdsmWriter(context.sdsm, self.origin, site.position_m, bytes.fromhex(site.source_id))
+                        for site in context.rsus]
+        self.inbox: dict[str, list[tuple[float, Any]]] = {}  # ego -> (arrival time, decoded Sdsm)
+
+    def send(self, now_s: float, rsu: int, tracks: Mapping[str, np.ndarray],
+             egos: Mapping[str, np.ndarray]) -> bytes | None:
+        """Offer RSU ``rsu``'s track list (its own rows only) to the channel at ``now_s``.
+
+        ``egos``: world (x, y) of every receiver. Returns the frame sent, if any.
+        """
+        if not 0 <= rsu < len(self.writers):
+            raise ValueError(f"rsu_tracks names RSU {rsu}; the replay context has {len(self.writers)}")
+        name = f"rsu_{rsu}"
+        if not self.channel.due(now_s, name):
+            return None  # keeps the writer's message counter where the online RSU had it
+        ego_xy = np.array([np.asarray(p, np.float64)[:2] for p in egos.values()]).reshape(-1, 2)
+        order = order_tracks(tracks, ego_xy)
+        writer = self.writers[rsu]
+        objects = tracks_to_objects(tracks, order, writer, now_s)
+        receivers = {k: np.asarray(v, np.float64)[:2] for k, v in egos.items()}
+        site = self.context.rsus[rsu].position_m
+        result = self.channel.send(now_s, name, writer.packer(now_s, objects), site[:2], receivers)
+        return result.frame
+
+    def receive(self, now_s: float, ego: str, pose: Sequence[float]) -> tuple[list[bytes], Any]:
+        """Frames that reached ``ego`` by ``now_s`` and its ObjectTokens (tokens, mask, keys)
+        for an ego at ``pose`` = (x [m], y [m], heading [rad]), its own estimate."""
+        from coopdrive.v2x.geodesy import Pose
+        from coopdrive.v2x.sdsm import decode_sdsm
+        from coopdrive.v2x.tokens import object_tokens
+
+        deliveries = self.channel.deliver(now_s, ego)
+        slowest = min([self.channel_config.default.rate_hz]
+                      + [s.link.rate_hz for s in self.channel_config.per_sender])
+        keep_s = self.context.tokens.max_age_s + 1.0 / slowest  # older objects are dropped anyway
+        box = [(t, m) for t, m in self.inbox.get(ego, []) if t >= now_s - keep_s]
+        box += [(d.arrival_s, decode_sdsm(d.frame)) for d in deliveries]
+        self.inbox[ego] = box
+        epoch = self.writers[0].epoch  # every writer shares the SDSM config's epoch
+        x, y, heading = (float(v) for v in pose[:3])
+        tokens = object_tokens([m for _, m in box], Pose(x, y, heading), self.origin, now_s,
+                               self.context.tokens, epoch)
+        return [d.frame for d in deliveries], tokens
+
+
+def split_by_rsu(tracks: Mapping[str, np.ndarray]) -> dict[int, dict[str, np.ndarray]]:
+    """A row's rsu_tracks -> {rsu index: that RSU's rows}, RSUs ascending."""
+    rsu = np.asarray(tracks["rsu"])
+    return {int(r): {k: np.asarray(v)[rsu == r] for k, v in tracks.items()} for r in np.unique(rsu)}
