@@ -1,9 +1,54 @@
 """coopdrive: a multi-agent V2X cooperative-driving gym with a PettingZoo interface.
 
+    import coopdrive
+    env = coopdrive.parallel_env("intersection-occluded")   # PettingZoo ParallelEnv
+    aec = coopdrive.env("intersection-occluded")            # the same as an AEC env
+    gym = coopdrive.gym_env("intersection-occluded", rsu="risk")  # single-ego Gymnasium
+
 The parts, in data-flow order (see README.md): ``coopdrive.sim`` (the world on
 highway-env), ``coopdrive.sensors`` and ``coopdrive.tracking`` (RSU perception, the
-ego's camera and GNSS), ``coopdrive.v2x`` (SDSM/BSM/MAP codec and the channel), and
-``coopdrive.config`` (presets). The planner is the separate package ``omniv2x``.
+ego's camera and GNSS), ``coopdrive.v2x`` (SDSM/BSM/MAP codec and the channel),
+``coopdrive.environment`` (the agents' env), ``coopdrive.policies``, ``coopdrive.data``
+(driving logs) and ``coopdrive.config`` (presets). The planner is the package ``omniv2x``.
+The environment constructors import lazily so ``import coopdrive`` stays cheap.
 """
 
 __version__ = "0.1.0"
+
+GYM_ID = "coopdrive/SingleEgo-v0"
+
+
+def parallel_env(scenario: str = "intersection-occluded", **kwargs):
+    """The multi-agent env (``pettingzoo.ParallelEnv``); kwargs as in
+    :class:`coopdrive.environment.parallel.CoopDriveEnv`."""
+    from coopdrive.environment.parallel import CoopDriveEnv
+
+    return CoopDriveEnv(scenario, **kwargs)
+
+
+def env(scenario: str = "intersection-occluded", **kwargs):
+    """The multi-agent env as a PettingZoo AEC env (through ``parallel_to_aec``)."""
+    from pettingzoo.utils.conversions import parallel_to_aec
+
+    return parallel_to_aec(parallel_env(scenario, **kwargs))
+
+
+def gym_env(scenario: str = "intersection-occluded", rsu: str = "risk", **kwargs):
+    """The single-ego Gymnasium env: ego_0 learns, RSUs follow the ``rsu`` policy preset."""
+    from coopdrive.environment.single import SingleEgoEnv
+
+    return SingleEgoEnv(scenario, rsu, **kwargs)
+
+
+def _register_with_gymnasium() -> None:
+    """``gymnasium.make("coopdrive/SingleEgo-v0", scenario=..., rsu=...)`` works after
+    ``import coopdrive``; registration is cheap (an entry point string)."""
+    try:
+        import gymnasium
+    except ImportError:  # gymnasium is a dependency; tolerate odd installs
+        return
+    if GYM_ID not in gymnasium.registry:
+        gymnasium.register(id=GYM_ID, entry_point="coopdrive.environment.single:SingleEgoEnv")
+
+
+_register_with_gymnasium()

@@ -80,8 +80,8 @@ def box_corners(center: np.ndarray, heading: np.ndarray, length: np.ndarray,
 
 
 def _box_axes(corners: np.ndarray) -> np.ndarray:
-    """(N, 2, 2) the two edge directions of each box (unit vectors)."""
-    e = np.stack([corners[:, 0] - corners[:, 1], corners[:, 1] - corners[:, 2]], axis=1)
+    """(..., 2, 2) the two edge directions of each box (unit vectors)."""
+    e = np.stack([corners[..., 0, :] - corners[..., 1, :], corners[..., 1, :] - corners[..., 2, :]], axis=-2)
     return e / np.maximum(np.linalg.norm(e, axis=-1, keepdims=True), EPS)
 
 
@@ -91,14 +91,20 @@ def boxes_overlap(corners_a: np.ndarray, corners_b: np.ndarray) -> np.ndarray:
     Touching boxes (zero-area contact) count as overlapping, which is what a collision
     check wants.
     """
+    a = np.asarray(corners_a, dtype=np.float64)[:, None]  # (A, 1, 4, 2)
+    b = np.asarray(corners_b, dtype=np.float64)[None]  # (1, B, 4, 2)
+    return paired_boxes_overlap(*np.broadcast_arrays(a, b))
+
+
+def paired_boxes_overlap(corners_a: np.ndarray, corners_b: np.ndarray) -> np.ndarray:
+    """(...) bool: does box a[...] overlap box b[...]? Same test as :func:`boxes_overlap`,
+    for boxes already paired up (both (..., 4, 2)): no all-pairs matrix is built."""
     a = np.asarray(corners_a, dtype=np.float64)
     b = np.asarray(corners_b, dtype=np.float64)
-    axes = np.concatenate([np.broadcast_to(_box_axes(a)[:, None], (len(a), len(b), 2, 2)),
-                           np.broadcast_to(_box_axes(b)[None], (len(a), len(b), 2, 2))],
-                          axis=2)  # (A, B, 4, 2)
-    pa = np.einsum("abkd,acd->abkc", axes, a)  # (A, B, 4 axes, 4 corners)
-    pb = np.einsum("abkd,bcd->abkc", axes, b)
-    separated = (pa.max(-1) < pb.min(-1)) | (pb.max(-1) < pa.min(-1))  # (A, B, 4)
+    axes = np.concatenate([_box_axes(a), _box_axes(b)], axis=-2)  # (..., 4, 2)
+    pa = np.einsum("...kd,...cd->...kc", axes, a)  # (..., 4 axes, 4 corners)
+    pb = np.einsum("...kd,...cd->...kc", axes, b)
+    separated = (pa.max(-1) < pb.min(-1)) | (pb.max(-1) < pa.min(-1))  # (..., 4)
     return ~separated.any(-1)
 
 

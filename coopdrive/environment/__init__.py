@@ -1,0 +1,1 @@
+"""The gym's environments: the multi-agent PettingZoo env and its single-ego Gymnasium view."""

@@ -1,0 +1,101 @@
+"""One ego vehicle's on-board side inside the environment: its front camera with a
+two-frame history, its GNSS, its radio inbox, and the observation its agent sees.
+
+The ego knows the world only through these: SDSMs decoded from the bytes that reached
+it, placed in its frame with its own (noisy) GNSS pose; MAP lanes the same way; and
+the camera image, in which whatever hides behind a building or a truck is absent.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from coopdrive.sensors.camera import FrontCamera
+from coopdrive.sensors.config import GnssConfig
+from coopdrive.sensors.gnss import Gnss, GnssFix
+from coopdrive.sim.truth import Snapshot
+from coopdrive.v2x.channel import Delivery
+from coopdrive.v2x.codec import unwrap
+from coopdrive.v2x.config import TokenConfig
+from coopdrive.v2x.errors import V2XError
+from coopdrive.v2x.geodesy import GeoOrigin, Pose
+from coopdrive.v2x.mapdata import decode_map, lane_polylines
+from coopdrive.v2x.messages import MapMessage, Sdsm
+from coopdrive.v2x.sdsm import decode_sdsm
+from coopdrive.v2x.tokens import object_tokens
+
+MAP_LANES = 32  # [1] lane slots in the ``map`` observation
+MAP_POINTS = 20  # [1] points per lane polyline
+
+
+class Onboard:
+    """An ego agent's sensors and inbox. ``name`` is its agent name (``ego_0``...)."""
+
+    def __init__(self, name: str, gnss: GnssConfig, tokens: TokenConfig, origin: GeoOrigin, epoch):
+        self.name = name
+        self.gnss = Gnss(gnss, np.random.default_rng(0))
+        self.token_config = tokens
+        self.origin = origin
+        self.epoch = epoch
+        self.camera: FrontCamera | None = None
+        self.frames: list[np.ndarray] = []  # camera images, oldest first, at most 2
+        self.visible = np.zeros(0, dtype=bool)  # (N,) rows of the last snapshot the camera sees
+        self.sdsm: dict[str, Sdsm] = {}  # sender -> newest decoded SDSM
+        self.map: MapMessage | None = None
+        self.fix: GnssFix | None = None
+        self.bytes_received_step = 0  # [B] this step
+        self.bad_frames = 0  # frames that failed to decode (counted, never used)
+
+    def reset(self, camera: FrontCamera, rng: np.random.Generator) -> None:
+        self.camera = camera
+        self.gnss.reset(rng)
+        self.frames = []
+        self.sdsm.clear()
+        self.map = None
+        self.fix = None
+        self.bad_frames = 0
+
+    # ------------------------------------------------------------------ radio
+    def receive(self, deliveries: list[Delivery]) -> None:
+        """Decode what arrived; keep each sender's newest SDSM and the newest MAP."""
+        self.bytes_received_step = sum(len(d.frame) for d in deliveries)
+        for d in deliveries:
+            try:
+                kind = unwrap(d.frame)[0].name
+                if kind == "sdsm":
+                    self.sdsm[d.sender] = decode_sdsm(d.frame)
+                elif kind == "map":
+                    self.map = decode_map(d.frame)
+            except V2XError:
+                self.bad_frames += 1  # a corrupt frame is dropped, as a radio stack would
+
+    # ------------------------------------------------------------------ sensing
+    def sense(self, snap: Snapshot, row: int, rng: np.random.Generator) -> None:
+        """GNSS fix and camera frame at the snapshot's time."""
+        self.fix = self.gnss.measure(snap.position[row], float(snap.heading[row]), snap.time_s, rng)
+        frame = self.camera.render(snap, row)
+        self.visible = frame.visible
+        self.frames = (self.frames + [frame.image])[-2:]
+
+    def observation(self, snap: Snapshot, nav: int, speed_mps: float | None) -> dict[str, np.ndarray]:
+        """The ego agent's observation at the snapshot's time (after :meth:`sense`)."""
+        pose = Pose(float(self.fix.position[0]), float(self.fix.position[1]), float(self.fix.heading))
+        v2x, mask, _ = object_tokens(self.sdsm.values(), pose, self.origin, snap.time_s, self.token_config, self.epoch)
+        if self.map is not None:
+            lanes, lane_mask = lane_polylines(self.map, self.origin, pose, MAP_LANES, MAP_POINTS)
+        else:
+            lanes = np.zeros((MAP_LANES, MAP_POINTS, 2), np.float32)
+            lane_mask = np.zeros(MAP_LANES, bool)
+        frames = self.frames if len(self.frames) == 2 else [self.frames[0]] * 2  # first step: repeat
+        obs = {
+            "camera": np.stack(frames),  # (2, 3, H, W) uint8, t-0.5 s then t
+            "nav": np.int64(nav),
+            "v2x": v2x.astype(np.float32),  # (16, 13)
+            "v2x_mask": mask.astype(np.int8),  # (16,)
+            "map": lanes.astype(np.float32),  # (32, 20, 2)
+            "map_mask": lane_mask.astype(np.int8),  # (32,)
+        }
+        if speed_mps is not None:
+            obs["speed"] = np.array([speed_mps], dtype=np.float32)
+        return obs
+

@@ -1,0 +1,172 @@
+"""One roadside unit inside the environment: its sensor and tracker, the observation
+its agent sees, and the SDSM it writes from the agent's priorities.
+
+Per policy step the environment calls :meth:`Roadside.scan` at the sensor's rate
+(every 0.1 s frame by default), then :meth:`observation`, and on the next step
+:meth:`send` with the agent's action. Track slots are stable while a track lives, so a
+priority set for slot ``k`` applies to the track the agent saw in slot ``k``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from coopdrive.layout import MAX_AGE_S, ROUTE_POINTS, ROUTE_SPACING_M, EgoFeature, TrackFeature
+from coopdrive.sensors.config import RsuSensorConfig, TrackerConfig
+from coopdrive.sensors.rsu import RsuSensor
+from coopdrive.sim.truth import ObjectClass, Occluder, Snapshot
+from coopdrive.tracking import Tracker, TrackSet
+from coopdrive.v2x.channel import Channel, SendResult
+from coopdrive.v2x.config import SdsmConfig
+from coopdrive.v2x.geodesy import GeoOrigin
+from coopdrive.v2x.messages import Bsm
+from coopdrive.v2x.writer import SdsmWriter
+
+MAX_TRACKS = 32  # [1] track slots in the RSU observation and action
+
+
+class Roadside:
+    """An RSU agent's machinery. ``name`` is its agent name (``rsu_0``...)."""
+
+    def __init__(self, name: str, index: int, sensor: RsuSensorConfig, tracker: TrackerConfig,
+                 sdsm: SdsmConfig, origin: GeoOrigin, occluders: tuple[Occluder, ...]):
+        self.name = name
+        self.config = sensor
+        self.position = np.asarray(sensor.position_m, dtype=np.float64)  # (2,) [m]
+        self.sensor = RsuSensor(sensor, occluders)
+        self.tracker = Tracker(tracker)
+        source_id = b"RSU" + bytes([index])
+        self.writer = SdsmWriter(sdsm, origin, (*sensor.position_m, sensor.mount_height_m), source_id)
+        self.tracks: TrackSet | None = None
+        self.slots = np.full(MAX_TRACKS, -1, dtype=np.int64)  # track id in each slot, -1 empty
+        self.last_sent: dict[int, float] = {}  # track id -> time [s] it was last in an SDSM
+        self.ego_bsm: dict[str, tuple[float, Bsm, np.ndarray]] = {}  # ego -> (arrival [s], BSM, world xy)
+
+    def reset(self, occluders: tuple[Occluder, ...]) -> None:
+        self.sensor = RsuSensor(self.config, occluders)
+        self.tracker.reset()
+        self.tracks = None
+        self.slots[:] = -1
+        self.last_sent.clear()
+        self.ego_bsm.clear()
+        self.writer.msg_count = 0
+
+    # ------------------------------------------------------------------ perception
+    def scan(self, snap: Snapshot, rng: np.random.Generator) -> None:
+        """One detector scan and tracker update at the snapshot's time."""
+        self.tracks = self.tracker.step(self.sensor.sense(snap, rng))
+
+    def confirmed(self) -> TrackSet | None:
+        """Confirmed tracks still inside the sensor's range (the tracker coasts a track
+        that left coverage; an RSU does not report what it can no longer see)."""
+        t = self.tracks
+        if t is None or len(t) == 0:
+            return t
+        keep = np.hypot(*(t.position - self.position).T) <= self.config.range_m
+        return _select(t, np.flatnonzero(keep))
+
+    def _assign_slots(self, tracks: TrackSet) -> np.ndarray:
+        """(T,) slot of each track: existing tracks keep theirs, new ones take free slots
+        (lowest first); tracks beyond MAX_TRACKS get -1 (nearest to the RSU win)."""
+        alive = set(int(i) for i in tracks.ids)
+        self.slots[[k for k in range(MAX_TRACKS) if self.slots[k] not in alive]] = -1
+        slot_of = {int(tid): k for k, tid in enumerate(self.slots) if tid >= 0}
+        order = np.argsort(np.hypot(*(tracks.position - self.position).T), kind="stable")
+        out = np.full(len(tracks), -1, dtype=np.int64)
+        for j in order:
+            tid = int(tracks.ids[j])
+            if tid not in slot_of:
+                free = np.flatnonzero(self.slots < 0)
+                if not free.size:
+                    continue
+                self.slots[free[0]] = tid
+                slot_of[tid] = int(free[0])
+            out[j] = slot_of[tid]
+        return out
+
+    # ------------------------------------------------------------------ observation
+    def observation(self, now_s: float, ego_names: tuple[str, ...], routes_ahead: np.ndarray) -> dict[str, np.ndarray]:
+        """The RSU agent's observation (layout in :mod:`coopdrive.layout`), RSU frame."""
+        tracks_obs = np.zeros((MAX_TRACKS, len(TrackFeature)), np.float32)
+        tracks_mask = np.zeros(MAX_TRACKS, np.int8)
+        t = self.confirmed()
+        if t is not None and len(t):
+            slot = self._assign_slots(t)
+            for j in np.flatnonzero(slot >= 0):
+                k = slot[j]
+                tid = int(t.ids[j])
+                row = tracks_obs[k]
+                row[TrackFeature.X : TrackFeature.Y + 1] = t.position[j] - self.position
+                row[TrackFeature.VX : TrackFeature.VY + 1] = t.velocity[j]
+                row[TrackFeature.SIN_HEADING] = np.sin(t.heading[j])
+                row[TrackFeature.COS_HEADING] = np.cos(t.heading[j])
+                row[TrackFeature.LENGTH] = t.length[j]
+                row[TrackFeature.WIDTH] = t.width[j]
+                cls = int(t.classes[j])
+                row[TrackFeature.IS_VEHICLE] = cls == ObjectClass.VEHICLE
+                row[TrackFeature.IS_PEDESTRIAN] = cls == ObjectClass.PEDESTRIAN
+                row[TrackFeature.IS_CYCLIST] = cls == ObjectClass.CYCLIST
+                row[TrackFeature.POS_SIGMA] = float(np.hypot(*t.position_sigma[j]))
+                sent = self.last_sent.get(tid)
+                row[TrackFeature.SINCE_SENT] = MAX_AGE_S if sent is None else min(now_s - sent, MAX_AGE_S)
+                row[TrackFeature.AGE] = min(float(t.age_s[j]), MAX_AGE_S)
+                tracks_mask[k] = 1
+        egos = np.zeros((len(ego_names), len(EgoFeature)), np.float32)
+        egos_mask = np.zeros(len(ego_names), np.int8)
+        for e, name in enumerate(ego_names):
+            if name not in self.ego_bsm:
+                continue
+            arrival, bsm, xy = self.ego_bsm[name]
+            heading = bsm.heading_rad or 0.0
+            speed = bsm.speed_mps or 0.0
+            egos[e] = (*(xy - self.position), speed * np.cos(heading), speed * np.sin(heading),
+                       np.sin(heading), np.cos(heading), min(now_s - arrival, MAX_AGE_S))
+            egos_mask[e] = 1
+        routes = (routes_ahead - self.position).astype(np.float32) * egos_mask[:, None, None]
+        return {"tracks": tracks_obs, "tracks_mask": tracks_mask, "egos": egos, "egos_mask": egos_mask,
+                "routes": routes}
+
+    # ------------------------------------------------------------------ sending
+    def send(self, now_s: float, priorities: np.ndarray, channel: Channel,
+             receivers: dict[str, np.ndarray]) -> SendResult | None:
+        """Write and send an SDSM of the slots with positive priority, highest first;
+        None when the link is not due (message rate) or nothing is chosen."""
+        if not channel.due(now_s, self.name):
+            return None
+        t = self.confirmed()
+        if t is None or len(t) == 0:
+            return None
+        slot_of_id = {int(tid): k for k, tid in enumerate(self.slots) if tid >= 0}
+        rows = [j for j in range(len(t)) if int(t.ids[j]) in slot_of_id
+                and priorities[slot_of_id[int(t.ids[j])]] > 0]
+        if not rows:
+            return None
+        rows.sort(key=lambda j: (-float(priorities[slot_of_id[int(t.ids[j])]]), slot_of_id[int(t.ids[j])]))
+        sel = _select(t, np.asarray(rows))
+        objects = self.writer.objects_from_world(
+            now_s, sel.ids % 65536, sel.classes, sel.position, sel.velocity, sel.heading,
+            sel.length, sel.width, sel.height, measured_s=sel.time_s,  # the filter's estimate is for the scan time
+            pos_sigma_m=np.hypot(sel.position_sigma[:, 0], sel.position_sigma[:, 1]) / np.sqrt(2),
+            speed_sigma_mps=sel.speed_sigma, heading_sigma_rad=sel.heading_sigma,
+        )
+        result = channel.send(now_s, self.name, self.writer.packer(now_s, objects), self.position, receivers)
+        if result.status == "sent":  # (the packer advanced the message counter)
+            for i in result.items:
+                self.last_sent[int(sel.ids[i])] = now_s
+        return result
+
+
+def _select(t: TrackSet, rows: np.ndarray) -> TrackSet:
+    """The tracks in ``rows``, in that order."""
+    fields = {k: v for k, v in vars(t).items()}
+    return TrackSet(**{k: (v if k == "time_s" else v[rows]) for k, v in fields.items()})
+
+
+def routes_ahead(routes, progress: np.ndarray) -> np.ndarray:
+    """(E, ROUTE_POINTS, 2) world points every ROUTE_SPACING_M along each ego's route,
+    starting at its current arc length (the RSU's view of each ego's intent)."""
+    out = np.zeros((len(routes), ROUTE_POINTS, 2))
+    for e, (route, s) in enumerate(zip(routes, progress)):
+        pts, _ = route.pose_at(np.clip(s + ROUTE_SPACING_M * np.arange(ROUTE_POINTS), 0.0, route.length))
+        out[e] = pts
+    return out

@@ -1,0 +1,62 @@
+"""A single-ego Gymnasium view of the multi-agent environment, for single-agent libraries.
+
+``coopdrive.gym_env(scenario, rsu="risk")``: the learner drives ``ego_0``; every RSU is
+driven by the named RSU policy preset (``rsu-<name>`` in ``agents/``, or a path), and
+any other egos by the privileged expert. Observation and action spaces are ego_0's.
+The episode ends when ego_0 terminates or the scenario's time is up.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium
+import numpy as np
+
+from coopdrive.environment.parallel import CoopDriveEnv
+from coopdrive.policies import make_agent
+
+
+class SingleEgoEnv(gymnasium.Env):
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 2}
+
+    def __init__(self, scenario: str = "intersection-occluded", rsu: str = "risk", *,
+                 render_mode: str | None = None, observe_speed: bool = False, overrides: tuple[str, ...] = ()):
+        self.multi = CoopDriveEnv(scenario, render_mode=render_mode, observe_speed=observe_speed,
+                                  overrides=tuple(overrides))
+        self.render_mode = render_mode
+        self.learner = self.multi.ego_names[0]
+        preset = rsu if rsu.endswith(".toml") or rsu.startswith("rsu-") else f"rsu-{rsu}"
+        self.rsu_policies = {name: make_agent(preset, role="rsu") for name in self.multi.rsu_names}
+        self.others = {name: make_agent("expert", role="ego") for name in self.multi.ego_names[1:]}
+        self.observation_space = self.multi.observation_space(self.learner)
+        self.action_space = self.multi.action_space(self.learner)
+        self._obs: dict[str, Any] = {}
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        self._obs, infos = self.multi.reset(seed=seed, options=options)
+        # The RSU and other-ego policies draw from a stream of the same seed, so an
+        # episode is fixed by its seed alone.
+        streams = np.random.SeedSequence(seed).spawn(1 + len(self.rsu_policies) + len(self.others))[1:]
+        for policy, stream in zip([*self.rsu_policies.values(), *self.others.values()], streams):
+            policy.reset(np.random.default_rng(stream))
+        return self._obs[self.learner], infos[self.learner]
+
+    def step(self, action):
+        actions = {self.learner: action}
+        for name in self.multi.agents:
+            if name in self.rsu_policies:
+                actions[name] = self.rsu_policies[name](self._obs[name])
+            elif name in self.others:
+                policy = self.others[name]
+                actions[name] = policy.plan(self._obs[name], self.multi.ego_context(name, privileged=policy.privileged))
+        obs, rewards, terms, truncs, infos = self.multi.step(actions)
+        self._obs = obs
+        return obs[self.learner], rewards[self.learner], terms[self.learner], truncs[self.learner], infos[self.learner]
+
+    def render(self):
+        return self.multi.render()
+
+    def close(self):
+        self.multi.close()
