@@ -86,10 +86,11 @@ def _from_json(x: Any) -> Any:
 
 
 def order_tracks(tracks: Mapping[str, np.ndarray], ego_xy: np.ndarray) -> np.ndarray:
-    """Indices of ``tracks`` highest priority first.
+    """Indices of the tracks to offer, highest priority first.
 
-    The logged priority (the RSU policy's action) decides; tracks without one (NaN)
-    come last; ties go to the track nearest to any ego, then the smaller track id.
+    The logged priority (the RSU policy's action) decides and priority 0 means "do not
+    send" (as in the env); tracks without one (NaN) come last; ties go to the track
+    nearest to any ego, then the smaller track id. The env sends with this same order.
     """
     n = len(tracks["track_id"])
     if n == 0:
@@ -99,7 +100,8 @@ def order_tracks(tracks: Mapping[str, np.ndarray], ego_xy: np.ndarray) -> np.nda
     xy = np.stack([tracks["x"], tracks["y"]], axis=-1)  # (n, 2)
     ego_xy = np.asarray(ego_xy, dtype=np.float64).reshape(-1, 2)
     dist = np.min(np.linalg.norm(xy[:, None, :] - ego_xy[None], axis=-1), axis=1) if len(ego_xy) else np.zeros(n)
-    return np.lexsort((np.asarray(tracks["track_id"]), dist, -prio))
+    order = np.lexsort((np.asarray(tracks["track_id"]), dist, -prio))
+    return order[prio[order] != 0]
 
 
 def tracks_to_objects(tracks: Mapping[str, np.ndarray], order: Sequence[int], writer: Any,

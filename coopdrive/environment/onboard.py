@@ -40,34 +40,47 @@ class Onboard:
         self.camera: FrontCamera | None = None
         self.frames: list[np.ndarray] = []  # camera images, oldest first, at most 2
         self.visible = np.zeros(0, dtype=bool)  # (N,) rows of the last snapshot the camera sees
-        self.sdsm: dict[str, Sdsm] = {}  # sender -> newest decoded SDSM
+        self.inbox: list[tuple[float, Sdsm]] = []  # (arrival [s], decoded SDSM), newest last
         self.map: MapMessage | None = None
         self.fix: GnssFix | None = None
         self.bytes_received_step = 0  # [B] this step
+        self.sdsm_frames: list[bytes] = []  # SDSM frames received this step
         self.bad_frames = 0  # frames that failed to decode (counted, never used)
 
     def reset(self, camera: FrontCamera, rng: np.random.Generator) -> None:
         self.camera = camera
         self.gnss.reset(rng)
         self.frames = []
-        self.sdsm.clear()
+        self.inbox = []
         self.map = None
         self.fix = None
         self.bad_frames = 0
+        self.sdsm_frames = []
+        self.bytes_received_step = 0
 
     # ------------------------------------------------------------------ radio
-    def receive(self, deliveries: list[Delivery]) -> None:
-        """Decode what arrived; keep each sender's newest SDSM and the newest MAP."""
+    def receive(self, now_s: float, deliveries: list[Delivery]) -> None:
+        """Decode what arrived; keep the SDSMs young enough to matter and the newest MAP.
+
+        Every SDSM of the last ``max_age_s`` stays in the inbox, not just each sender's
+        newest: under a tight budget an RSU spreads its tracks over several messages
+        (the age-of-information policy relies on it), and the token builder keeps each
+        object's newest measurement. Older messages hold only objects the token builder
+        drops anyway (measurement time <= arrival time).
+        """
         self.bytes_received_step = sum(len(d.frame) for d in deliveries)
+        self.sdsm_frames = []  # the SDSM frames of this step, as received (for logs)
         for d in deliveries:
             try:
                 kind = unwrap(d.frame)[0].name
                 if kind == "sdsm":
-                    self.sdsm[d.sender] = decode_sdsm(d.frame)
+                    self.inbox.append((d.arrival_s, decode_sdsm(d.frame)))
+                    self.sdsm_frames.append(d.frame)
                 elif kind == "map":
                     self.map = decode_map(d.frame)
             except V2XError:
                 self.bad_frames += 1  # a corrupt frame is dropped, as a radio stack would
+        self.inbox = [(t, m) for t, m in self.inbox if t >= now_s - self.token_config.max_age_s]
 
     # ------------------------------------------------------------------ sensing
     def sense(self, snap: Snapshot, row: int, rng: np.random.Generator) -> None:
@@ -80,7 +93,7 @@ class Onboard:
     def observation(self, snap: Snapshot, nav: int, speed_mps: float | None) -> dict[str, np.ndarray]:
         """The ego agent's observation at the snapshot's time (after :meth:`sense`)."""
         pose = Pose(float(self.fix.position[0]), float(self.fix.position[1]), float(self.fix.heading))
-        v2x, mask, _ = object_tokens(self.sdsm.values(), pose, self.origin, snap.time_s, self.token_config, self.epoch)
+        v2x, mask, _ = object_tokens([m for _, m in self.inbox], pose, self.origin, snap.time_s, self.token_config, self.epoch)
         if self.map is not None:
             lanes, lane_mask = lane_polylines(self.map, self.origin, pose, MAP_LANES, MAP_POINTS)
         else:

@@ -246,7 +246,7 @@ class CoopDriveEnv(ParallelEnv):
         self.delivered = []
         for name, ob in self.onboard.items():
             deliveries = self.channel.deliver(now, name)
-            ob.receive(deliveries)
+            ob.receive(now, deliveries)
             row = self.snapshot.ego_rows[self.ego_names.index(name)]
             self.delivered += [(self.roadside[d.sender.split(":")[0]].position, self.snapshot.position[row])
                                for d in deliveries if d.sender.split(":")[0] in self.roadside]

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from coopdrive.data.emit import tracks_column
+from coopdrive.data.v2x_pipeline import order_tracks, tracks_to_objects
 from coopdrive.layout import MAX_AGE_S, ROUTE_POINTS, ROUTE_SPACING_M, EgoFeature, TrackFeature
 from coopdrive.sensors.config import RsuSensorConfig, TrackerConfig
 from coopdrive.sensors.rsu import RsuSensor
@@ -31,11 +33,12 @@ class Roadside:
     def __init__(self, name: str, index: int, sensor: RsuSensorConfig, tracker: TrackerConfig,
                  sdsm: SdsmConfig, origin: GeoOrigin, occluders: tuple[Occluder, ...]):
         self.name = name
+        self.index = index
         self.config = sensor
         self.position = np.asarray(sensor.position_m, dtype=np.float64)  # (2,) [m]
         self.sensor = RsuSensor(sensor, occluders)
         self.tracker = Tracker(tracker)
-        source_id = b"RSU" + bytes([index])
+        source_id = f"RSU{index}".encode()  # 4 ASCII bytes: "RSU0".. (the replay path's default ids)
         self.writer = SdsmWriter(sdsm, origin, (*sensor.position_m, sensor.mount_height_m), source_id)
         self.tracks: TrackSet | None = None
         self.slots = np.full(MAX_TRACKS, -1, dtype=np.int64)  # track id in each slot, -1 empty
@@ -127,32 +130,36 @@ class Roadside:
                 "routes": routes}
 
     # ------------------------------------------------------------------ sending
+    def track_priorities(self, tracks: TrackSet, priorities: np.ndarray) -> np.ndarray:
+        """(T,) the agent's priority for each track, through its slot (0 without a slot)."""
+        slot_of_id = {int(tid): k for k, tid in enumerate(self.slots) if tid >= 0}
+        return np.array([float(priorities[slot_of_id[int(i)]]) if int(i) in slot_of_id else 0.0
+                         for i in tracks.ids])
+
     def send(self, now_s: float, priorities: np.ndarray, channel: Channel,
              receivers: dict[str, np.ndarray]) -> SendResult | None:
-        """Write and send an SDSM of the slots with positive priority, highest first;
-        None when the link is not due (message rate) or nothing is chosen."""
+        """Write and send an SDSM of the tracks with positive priority, highest first;
+        None when the link is not due (message rate) or nothing is chosen.
+
+        The tracks go through the same struct-of-arrays form and ordering that a log
+        replay uses (:mod:`coopdrive.data.v2x_pipeline`), so replaying a log with its
+        own settings gives back the tokens the ego saw online.
+        """
         if not channel.due(now_s, self.name):
             return None
         t = self.confirmed()
         if t is None or len(t) == 0:
             return None
-        slot_of_id = {int(tid): k for k, tid in enumerate(self.slots) if tid >= 0}
-        rows = [j for j in range(len(t)) if int(t.ids[j]) in slot_of_id
-                and priorities[slot_of_id[int(t.ids[j])]] > 0]
-        if not rows:
+        column = tracks_column(t, self.index, now_s, self.track_priorities(t, priorities))
+        ego_xy = np.array([np.asarray(p, np.float64)[:2] for p in receivers.values()]).reshape(-1, 2)
+        order = order_tracks(column, ego_xy)
+        if not order.size:
             return None
-        rows.sort(key=lambda j: (-float(priorities[slot_of_id[int(t.ids[j])]]), slot_of_id[int(t.ids[j])]))
-        sel = _select(t, np.asarray(rows))
-        objects = self.writer.objects_from_world(
-            now_s, sel.ids % 65536, sel.classes, sel.position, sel.velocity, sel.heading,
-            sel.length, sel.width, sel.height, measured_s=sel.time_s,  # the filter's estimate is for the scan time
-            pos_sigma_m=np.hypot(sel.position_sigma[:, 0], sel.position_sigma[:, 1]) / np.sqrt(2),
-            speed_sigma_mps=sel.speed_sigma, heading_sigma_rad=sel.heading_sigma,
-        )
+        objects = tracks_to_objects(column, order, self.writer, now_s)
         result = channel.send(now_s, self.name, self.writer.packer(now_s, objects), self.position, receivers)
         if result.status == "sent":  # (the packer advanced the message counter)
             for i in result.items:
-                self.last_sent[int(sel.ids[i])] = now_s
+                self.last_sent[int(column["track_id"][order[i]])] = now_s
         return result
 
 

@@ -3,7 +3,7 @@
 Importing this package registers every built-in policy (see :mod:`.registry`).
 """
 
-from coopdrive.policies import rsu  # noqa: F401  (registers the RSU policies)
+from coopdrive.policies import ego, expert, rsu  # noqa: F401  (registers the built-in policies)
 from coopdrive.policies.registry import POLICIES, load_agent_spec, make_agent, policy_names, register
 
 __all__ = ["POLICIES", "load_agent_spec", "make_agent", "policy_names", "register"]
