@@ -1,0 +1,204 @@
+"""Routes through a road network and the navigation command derived from them.
+
+A :class:`Route` is a sequence of highway-env lanes with their world-frame centreline
+sampled as one polyline (lateral jumps between consecutive lanes, as at the end of an
+on-ramp, are blended over the preceding lane so the line stays drivable). The
+navigation command (left, straight, right) comes from the route's next junction
+maneuver, never from a future trajectory: a junction maneuver is a run of consecutive
+junction roads, and its command is the signed heading change from the road before it
+to the road after it.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+from highway_env.road.road import RoadNetwork
+
+from coopdrive.sim.frames import hw_to_world_heading, hw_to_world_xy, wrap_angle
+from coopdrive.sim.shapes import interp_polyline, points_in_convex, polyline_arclength, project_on_polyline
+
+LaneIndex = tuple[str, str, int]
+
+SAMPLE_SPACING_M = 1.0  # [m] spacing of the centreline samples
+BLEND_M = 30.0  # [m] longest stretch over which a lateral jump between lanes is blended
+STRAIGHT_LIMIT_RAD = np.deg2rad(30.0)  # |heading change| below this is "straight"
+UTURN_LIMIT_RAD = np.deg2rad(150.0)  # above this a turn is a U-turn, commanded as "left" (right-hand traffic)
+NAV_HORIZON_M = 80.0  # [m] a maneuver is announced when its start is this close along the route
+
+
+class NavCommand(enum.IntEnum):
+    """The planner's navigation command (``nav`` tensor values)."""
+
+    LEFT = 0
+    STRAIGHT = 1
+    RIGHT = 2
+
+
+@dataclass(frozen=True)
+class Maneuver:
+    """A junction maneuver along a route."""
+
+    s_start: float  # [m] route arc length where the first junction road starts
+    s_end: float  # [m] where the last one ends
+    heading_change: float  # [rad] signed, counter-clockwise positive (world frame)
+    command: NavCommand
+
+
+def command_for(heading_change: float) -> NavCommand:
+    """The command of a signed heading change [rad] (counter-clockwise = left)."""
+    if abs(heading_change) >= UTURN_LIMIT_RAD or heading_change > STRAIGHT_LIMIT_RAD:
+        return NavCommand.LEFT
+    if heading_change < -STRAIGHT_LIMIT_RAD:
+        return NavCommand.RIGHT
+    return NavCommand.STRAIGHT
+
+
+@dataclass(frozen=True)
+class Route:
+    """A route: lanes, world centreline and junction maneuvers."""
+
+    lanes: tuple[LaneIndex, ...]  # highway-env lane indexes, lane ids resolved
+    lane_start_s: np.ndarray  # (K,) [m] route arc length where each lane starts
+    points: np.ndarray  # (P, 2) [m] world-frame centreline
+    arclength: np.ndarray  # (P,) [m]
+    maneuvers: tuple[Maneuver, ...]
+    destination: str  # highway-env node the route ends at
+
+    @property
+    def length(self) -> float:
+        return float(self.arclength[-1])
+
+    @cached_property
+    def roads(self) -> tuple[tuple[str, str], ...]:
+        return tuple(lane[:2] for lane in self.lanes)
+
+    def command_at(self, s: float, horizon_m: float = NAV_HORIZON_M) -> NavCommand:
+        """The command at route arc length ``s`` [m]: the next unfinished maneuver if it
+        starts within ``horizon_m``, else straight."""
+        for m in self.maneuvers:
+            if m.s_end > s:
+                return m.command if m.s_start - s <= horizon_m else NavCommand.STRAIGHT
+        return NavCommand.STRAIGHT
+
+    def progress_on_lane(self, lane_index: LaneIndex, lane_s: float, hint: int = 0) -> tuple[float, int]:
+        """Route arc length [m] of a vehicle at ``lane_s`` on ``lane_index``, and the index of
+        that road in the route (``hint`` = where to start looking); (-1, -1) if off route."""
+        roads = self.roads
+        for k in range(max(hint, 0), len(roads)):
+            if roads[k] == lane_index[:2]:
+                return float(self.lane_start_s[k] + lane_s), k
+        return -1.0, -1
+
+    def project(self, xy: np.ndarray) -> tuple[float, float]:
+        """Arc length [m] and signed lateral offset [m] (left positive) of a world point."""
+        return project_on_polyline(np.asarray(xy, dtype=np.float64), self.points, self.arclength)
+
+    def pose_at(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """World positions (..., 2) [m] and headings (...) [rad] at arc lengths ``s``."""
+        return interp_polyline(self.points, self.arclength, s)
+
+
+def resolve_lanes(network: RoadNetwork, start: LaneIndex, destination: str) -> tuple[LaneIndex, ...]:
+    """The lanes of the shortest path from ``start`` to node ``destination`` (BFS, as
+    highway-env's ``plan_route_to``), with lane ids chosen as highway-env's ``next_lane``
+    does: the same id when the next road has as many lanes, else the closest lane."""
+    path = network.shortest_path(start[1], destination) if start[1] != destination else [destination]
+    if not path:
+        raise ValueError(f"no route from lane {start} to node {destination!r}")
+    lanes = [start]
+    for a, b in zip(path[:-1], path[1:]):
+        prev = lanes[-1]
+        end = network.get_lane(prev).position(network.get_lane(prev).length, 0.0)
+        next_id, _ = network.next_lane_given_next_road(prev[0], prev[1], prev[2], b, None, end)
+        lanes.append((a, b, int(next_id)))
+    return tuple(lanes)
+
+
+def _smoothstep(x: np.ndarray) -> np.ndarray:
+    x = np.clip(x, 0.0, 1.0)
+    return x * x * (3 - 2 * x)
+
+
+def build_route(network: RoadNetwork, start: LaneIndex, destination: str,
+                junction_roads: frozenset[tuple[str, str]] = frozenset()) -> Route:
+    """A :class:`Route` from lane ``start`` to node ``destination``."""
+    lanes = resolve_lanes(network, start, destination)
+    pieces: list[np.ndarray] = []
+    for k, index in enumerate(lanes):
+        lane = network.get_lane(index)
+        n = max(2, int(np.ceil(lane.length / SAMPLE_SPACING_M)) + 1)
+        s = np.linspace(0.0, lane.length, n)
+        pts = np.array([lane.position(si, 0.0) for si in s])  # highway-env frame
+        if k + 1 < len(lanes):
+            nxt = network.get_lane(lanes[k + 1])
+            jump = np.hypot(*(nxt.position(0.0, 0.0) - lane.position(lane.length, 0.0)))
+            if jump > 0.5:  # a lane change is built in: blend onto the next lane's extension
+                window = min(BLEND_M, 0.8 * lane.length)
+                w = _smoothstep((s - (lane.length - window)) / window)[:, None]
+                ext = np.array([nxt.position(si - lane.length, 0.0) for si in s])
+                pts = (1 - w) * pts + w * ext
+        pieces.append(pts if k == 0 else pts[1:])
+    starts = np.cumsum([0] + [len(p) for p in pieces[:-1]])
+    points = hw_to_world_xy(np.vstack(pieces))
+    keep = np.concatenate([[True], np.hypot(*np.diff(points, axis=0).T) > 1e-6])
+    index_map = np.cumsum(keep) - 1
+    points = points[keep]
+    arclength = polyline_arclength(points)
+    lane_start_s = arclength[index_map[np.maximum(starts - 1, 0)]]
+    lane_start_s[0] = 0.0
+    maneuvers = _maneuvers(network, lanes, lane_start_s, float(arclength[-1]), junction_roads)
+    return Route(lanes, lane_start_s, points, arclength, maneuvers, destination)
+
+
+def _maneuvers(network: RoadNetwork, lanes: tuple[LaneIndex, ...], lane_start_s: np.ndarray,
+               length: float, junction_roads: frozenset[tuple[str, str]]) -> tuple[Maneuver, ...]:
+    def heading(index: LaneIndex, at_end: bool) -> float:
+        lane = network.get_lane(index)
+        return float(hw_to_world_heading(lane.heading_at(lane.length if at_end else 0.0)))
+
+    out, k = [], 0
+    while k < len(lanes):
+        if lanes[k][:2] not in junction_roads:
+            k += 1
+            continue
+        j = k
+        while j + 1 < len(lanes) and lanes[j + 1][:2] in junction_roads:
+            j += 1
+        h_in = heading(lanes[k - 1], True) if k > 0 else heading(lanes[k], False)
+        h_out = heading(lanes[j + 1], False) if j + 1 < len(lanes) else heading(lanes[j], True)
+        change = float(wrap_angle(h_out - h_in))
+        s_end = float(lane_start_s[j + 1]) if j + 1 < len(lanes) else length
+        out.append(Maneuver(float(lane_start_s[k]), s_end, change, command_for(change)))
+        k = j + 1
+    return tuple(out)
+
+
+class RouteBook:
+    """Routes of one layout, built once each, with the crosswalks each one crosses."""
+
+    def __init__(self, layout):
+        self.layout = layout
+        self._routes: dict = {}
+        self._crosswalks: dict = {}
+
+    def route(self, entry_lane: LaneIndex, destination: str) -> Route:
+        key = (entry_lane, destination)
+        if key not in self._routes:
+            r = build_route(self.layout.network, entry_lane, destination, self.layout.junction_roads)
+            self._routes[key] = r
+            rows = []
+            for cw in self.layout.crosswalks:
+                inside = np.flatnonzero(points_in_convex(r.points, cw.polygon))
+                if len(inside):
+                    rows.append((cw.id, r.arclength[inside[0]] - 0.5, r.arclength[inside[-1]] + 0.5))
+            self._crosswalks[key] = np.array(rows, dtype=np.float64).reshape(-1, 3)
+        return self._routes[key]
+
+    def crosswalks(self, entry_lane: LaneIndex, destination: str) -> np.ndarray:
+        """(K, 3) (crosswalk id, entry s [m], exit s [m]) along the route, in route order."""
+        self.route(entry_lane, destination)
+        return self._crosswalks[(entry_lane, destination)]

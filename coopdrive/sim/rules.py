@@ -1,0 +1,205 @@
+"""Traffic rules for background vehicles: right of way at junctions and yielding to
+people on crosswalks, both vectorised over all vehicles.
+
+Right of way (every 0.5 s, as highway-env's ``RegulatedRoad``): every vehicle's box is
+predicted 3 s ahead along its route at constant speed (at least ``CREEP_MPS``, so a
+vehicle waiting at a junction still claims the space it is about to enter). Two
+vehicles on different roads conflict when their (enlarged) boxes meet at instants less
+than ``TIME_GAP_S`` apart: a gap-acceptance test, which unlike highway-env's
+same-instant test still flags a conflict when one of them changes speed a little.
+Leader and follower on consecutive roads of a route are IDM's business, not a conflict.
+
+Who yields: a vehicle that would drive into one standing in its way; otherwise the lane
+with the lower priority, or at equal priority the one behind (highway-env's rules),
+unless it can no longer stop before the conflict (more than ``MAX_YIELD_DECEL``): then
+it is committed and the other yields if it can. A yielding vehicle gets a stop point on
+its route before its first conflicting position, which it brakes for with IDM until
+the next check clears it. The world makes only traffic stop: yielding is the egos'
+policy's job (their stop points are a hint for scripted drivers).
+
+Crosswalks: a vehicle whose route crosses a crosswalk with someone on it stops before
+it; for someone about to step out it stops only if it can do so comfortably.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from coopdrive.sim.shapes import box_corners, boxes_overlap
+
+HORIZON_S = 3.0  # [s] prediction horizon (highway-env: 3 s)
+PRED_STEP_S = 0.25  # [s] (highway-env: 0.25 s)
+CREEP_MPS = 3.0  # [m/s] speed assumed for slower vehicles' predictions
+STOPPED_MPS = 1.0  # [m/s] a vehicle slower than this is standing
+LENGTH_FACTOR, WIDTH_FACTOR = 1.5, 0.9  # highway-env's enlarged boxes for conflict tests
+YIELD_MARGIN_M = 3.0  # [m] stop this far before the first conflicting position
+TIME_GAP_S = 1.0  # [s] paths crossing less than this apart in time conflict
+MAX_YIELD_DECEL = 5.0  # [m/s^2] a vehicle that would need harder braking to yield is committed
+CROSSWALK_MARGIN_M = 1.0  # [m] stop line before a crosswalk's edge
+COMFORT_DECEL = 4.0  # [m/s^2] the most a driver brakes for someone about to step out
+
+TIMES = np.arange(0.0, HORIZON_S, PRED_STEP_S)  # (T,) [s], t = 0 included
+STOP_SEARCH_M = 30.0  # [m] how far along its route a yielder looks for where to stop
+STOP_SAMPLES_M = np.arange(0.0, STOP_SEARCH_M, 1.5)  # [m] offsets of those samples
+
+
+def predict_boxes(routes, progress: np.ndarray, speed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Positions (N, T, 2) [m] and headings (N, T) [rad] along each vehicle's route.
+
+    Vehicles sharing a route (the usual case: a junction has a dozen) are interpolated
+    in one call.
+    """
+    n = len(routes)
+    pos = np.zeros((n, len(TIMES), 2))
+    head = np.zeros((n, len(TIMES)))
+    s_all = progress[:, None] + np.maximum(speed, CREEP_MPS)[:, None] * TIMES[None, :]  # (N, T)
+    groups: dict[int, list[int]] = {}
+    for i, r in enumerate(routes):
+        groups.setdefault(id(r), []).append(i)
+    for rows in groups.values():
+        pos[rows], head[rows] = routes[rows[0]].pose_at(s_all[rows])
+    return pos, head
+
+
+def right_of_way(routes, progress: np.ndarray, speed: np.ndarray, position: np.ndarray, heading: np.ndarray,
+                 length: np.ndarray, width: np.ndarray, priority: np.ndarray, road_key: list,
+                 next_key: list, uid: np.ndarray, previous: frozenset = frozenset()) -> tuple[np.ndarray, frozenset]:
+    """Route arc length [m] of each vehicle's stop point (inf = no need to yield), and
+    the (yielder uid, other uid) decisions taken.
+
+    Inputs are per vehicle (N,): its route, progress along it [m], speed [m/s], world
+    position (N, 2) and heading [rad], box size [m], lane priority, current road and the
+    next road of its route (any hashables), and its id. ``previous`` holds the last
+    check's decisions: a conflict that persists keeps its yielder, so two vehicles do
+    not take turns braking for each other.
+    """
+    n = len(routes)
+    stop = np.full(n, np.inf)
+    decisions: set[tuple[int, int]] = set()
+    if n < 2:
+        return stop, frozenset()
+    t = len(TIMES)
+    pos, head = predict_boxes(routes, progress, speed)
+    pos[:, 0], head[:, 0] = position, heading  # t = 0 is where they are now
+    v_pred = np.maximum(speed, CREEP_MPS)
+    # pairs worth testing: vehicles on unrelated roads (i < j). Same road, or one road
+    # leading into the other (the next road of a route, or any road starting where the
+    # other ends): that is a leader and a follower, which IDM keeps apart
+    names: dict = {}
+
+    def code(x) -> int:  # a road or node name -> a small integer, for array comparisons
+        return names.setdefault(x, len(names))
+
+    a_from = np.array([code(r[0]) for r in road_key])
+    a_to = np.array([code(r[1]) for r in road_key])
+    road = np.array([code(r) for r in road_key])
+    nxt = np.array([code(r) if r is not None else -1 for r in next_key])
+    related = ((road[:, None] == road[None, :]) | (road[:, None] == nxt[None, :]) | (nxt[:, None] == road[None, :])
+               | (a_from[:, None] == a_to[None, :]) | (a_to[:, None] == a_from[None, :]))
+    reach = 0.5 * LENGTH_FACTOR * (length[:, None] + length[None, :]) + 0.5 * (width[:, None] + width[None, :])
+    lo, hi = pos.min(axis=1), pos.max(axis=1)  # (N, 2) bounds of each predicted path
+    apart = ((lo[:, None, :] - hi[None, :, :]) > reach[:, :, None]).any(-1) | (
+        (lo[None, :, :] - hi[:, None, :]) > reach[:, :, None]).any(-1)
+    pi_, pj_ = np.nonzero(np.triu(~related & ~apart, 1))
+    if not len(pi_):
+        return stop, frozenset()
+    dt_ok = np.abs(TIMES[:, None] - TIMES[None, :]) <= TIME_GAP_S  # (T, T)
+    d = np.linalg.norm(pos[pi_][:, :, None, :] - pos[pj_][:, None, :, :], axis=-1)  # (P, T, T)
+    cand = (d < reach[pi_, pj_][:, None, None]) & dt_ok[None]
+    if not cand.any():
+        return stop, frozenset()
+    big = box_corners(pos.reshape(-1, 2), head.reshape(-1), np.repeat(length * LENGTH_FACTOR, t),
+                      np.repeat(width * WIDTH_FACTOR, t)).reshape(n, t, 4, 2)
+    pk, ti, tj = np.nonzero(cand)
+    ii, jj = pi_[pk], pj_[pk]
+    hit = boxes_overlap(big[ii, ti], big[jj, tj])
+    ii, jj, ti, tj = ii[hit], jj[hit], ti[hit], tj[hit]
+    first = np.full((n, n), t, dtype=np.int64)  # first[i, j]: i's first step meeting j's path
+    np.minimum.at(first, (ii, jj), ti)
+    np.minimum.at(first, (jj, ii), tj)
+    now = box_corners(position, heading, length, width)  # (N, 4, 2) boxes as they stand
+    stopped = speed < STOPPED_MPS
+    pi_, pj_ = np.nonzero(np.triu(first < t, 1))  # conflicting pairs
+    if not len(pi_):
+        return stop, frozenset()
+    # both directions of every pair at once: a = the one that might yield, b = the other
+    a = np.concatenate([pi_, pj_])
+    b = np.concatenate([pj_, pi_])
+    s_stop = _stop_points(routes, progress, v_pred, length, width, big, first, a, b)  # (2P,)
+    gap = s_stop - (progress[a] + length[a] / 2)
+    can_stop = speed[a] ** 2 <= 2 * MAX_YIELD_DECEL * np.maximum(gap, 0.0) + 1e-9  # (2P,)
+    # does b stand in a's way: b stopped and a's predicted path meets b's box as it stands
+    blocks = stopped[b] & boxes_overlap(big[a].reshape(-1, 4, 2), np.repeat(now[b], t, axis=0)).reshape(-1, t).any(1)
+    n_pairs = len(pi_)
+    for k in range(n_pairs):
+        i, j = int(pi_[k]), int(pj_[k])
+        fwd, back = k, k + n_pairs  # direction i-yields-to-j, and j-yields-to-i
+        if blocks[back] != blocks[fwd]:  # never drive into someone standing in the way
+            d = back if blocks[back] else fwd  # blocks[back]: i stands in j's way, so j yields
+        elif (uid[i], uid[j]) in previous or (uid[j], uid[i]) in previous:
+            d = fwd if (uid[i], uid[j]) in previous else back
+        else:
+            if priority[i] != priority[j]:
+                d = fwd if priority[i] < priority[j] else back
+            else:  # the one behind yields (highway-env's respect_priorities)
+                ui = np.array([np.cos(heading[i]), np.sin(heading[i])])
+                uj = np.array([np.cos(heading[j]), np.sin(heading[j])])
+                d = fwd if ui @ (position[j] - position[i]) > uj @ (position[i] - position[j]) else back
+            other_d = back if d == fwd else fwd
+            if not can_stop[d] and can_stop[other_d]:
+                d = other_d  # committed: the other one waits
+        yielder, other = int(a[d]), int(b[d])
+        stop[yielder] = min(stop[yielder], float(s_stop[d]))
+        decisions.add((int(uid[yielder]), int(uid[other])))
+    return stop, frozenset(decisions)
+
+
+def _stop_points(routes, progress, v_pred, length, width, big, first, a, b) -> np.ndarray:
+    """Where each vehicle ``a[k]`` would stop for ``b[k]`` (route arc length [m]): before
+    the first place along its route where its box meets the other's predicted path (at
+    any time: a place, stable from one check to the next); the timed first meeting if
+    that place lies beyond ``STOP_SEARCH_M``."""
+    t = big.shape[1]
+    m = len(STOP_SAMPLES_M)
+    who = np.unique(a)
+    own = np.zeros((len(routes), m, 4, 2))
+    for k in who:  # each candidate yielder's route ahead, sampled every 1.5 m
+        ahead = progress[k] + STOP_SAMPLES_M
+        pts, hd = routes[k].pose_at(ahead)
+        own[k] = box_corners(pts, hd, np.full(m, length[k] * LENGTH_FACTOR), np.full(m, width[k] * WIDTH_FACTOR))
+    own_c = 0.5 * (own[:, :, 0] + own[:, :, 2])  # (N, M, 2) sample box centres
+    big_c = 0.5 * (big[:, :, 0] + big[:, :, 2])  # (N, T, 2)
+    reach = 0.5 * LENGTH_FACTOR * (length[a] + length[b]) + 0.5 * (width[a] + width[b])  # (2P,)
+    d = np.linalg.norm(own_c[a][:, :, None] - big_c[b][:, None], axis=-1)  # (2P, M, T)
+    kk, mm, tt = np.nonzero(d < reach[:, None, None])  # only boxes close enough to touch
+    meet = np.zeros((len(a), m), dtype=bool)
+    if len(kk):
+        hit = boxes_overlap(own[a[kk], mm], big[b[kk], tt])
+        meet[kk[hit], mm[hit]] = True  # (2P, M)
+    has = meet.any(axis=1)
+    s_meet = np.where(has, progress[a] + STOP_SAMPLES_M[np.argmax(meet, axis=1)],
+                      progress[a] + v_pred[a] * TIMES[np.minimum(first[a, b], t - 1)])
+    return s_meet - YIELD_MARGIN_M
+
+
+def crosswalk_gaps(front_s: np.ndarray, speed: np.ndarray, intervals: np.ndarray,
+                   occupied: np.ndarray, ready: np.ndarray) -> np.ndarray:
+    """(N,) distance [m] from each vehicle's front bumper to the crosswalk it must stop
+    for (inf if none).
+
+    ``front_s`` (N,) is the route arc length of each front bumper; ``intervals`` (N, K, 3)
+    holds per vehicle up to K (crosswalk id, entry s, exit s) along its route, padded with
+    id -1; ``occupied`` and ``ready`` (C,) say which crosswalks have someone on them or
+    about to step out.
+    """
+    n = len(front_s)
+    if not n or intervals.shape[1] == 0 or not (occupied.any() or ready.any()):
+        return np.full(n, np.inf)
+    cw = intervals[..., 0].astype(np.int64)  # (N, K)
+    valid = cw >= 0
+    cwc = np.where(valid, cw, 0)
+    gap = intervals[..., 1] - CROSSWALK_MARGIN_M - front_s[:, None]  # (N, K)
+    ahead = valid & (gap > -0.5)  # not yet onto it
+    comfortable = speed[:, None] ** 2 <= 2 * COMFORT_DECEL * np.maximum(gap, 0.1)
+    must = ahead & (occupied[cwc] | (ready[cwc] & comfortable))
+    return np.where(must, np.maximum(gap, 0.0), np.inf).min(axis=1)

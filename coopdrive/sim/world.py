@@ -1,0 +1,384 @@
+"""The world simulator: highway-env's roads, vehicles and IDM/MOBIL traffic, plus
+occluders, pedestrians and cyclists, and trajectory-tracking egos, on its own 10 Hz loop.
+
+One :meth:`World.step` is a policy step of 0.5 s = 5 frames of 0.1 s. In each frame:
+egos apply their tracker's command (or a given control); traffic gets its stop points
+(people on crosswalks; right of way every 0.5 s); highway-env's vehicles act and move;
+pedestrians and cyclists move; collisions are tested. At the end of a step traffic
+that has left is removed and new traffic may enter. Everything the outside sees is in
+the world frame (sim/frames.py is the only converter) and every draw comes from
+generators seeded by :meth:`World.reset`.
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Sequence
+
+import numpy as np
+
+from coopdrive.config import ConfigError
+from coopdrive.sim import rules
+from coopdrive.sim.collisions import frame_contacts
+from coopdrive.sim.config import FRAME_DT_S, FRAMES_PER_STEP
+from coopdrive.sim.ego import EgoStatus, EgoVehicle, check_egos, choose_starts
+from coopdrive.sim.frames import hw_to_world_heading, hw_to_world_xy
+from coopdrive.sim.lanemap import ground_map, lane_map
+from coopdrive.sim.occluders import check_off_lanes, path_blocked, place_occluders
+from coopdrive.sim.roads import build_layout
+from coopdrive.sim.routes import NavCommand, Route, RouteBook
+from coopdrive.sim.traffic import TrafficVehicle, WorldRoad, next_road_of
+from coopdrive.sim.truth import ObjectClass, Occluder, Snapshot
+from coopdrive.sim.vrus import VruPopulation
+
+SPAWN_CLEARANCE_M = 15.0  # [m] a new vehicle needs this much room to everyone else (highway-env: 15)
+SPAWN_S_M = 5.0  # [m] where new vehicles enter along their entry lane (highway-env: 5 + N(0, 1))
+LEAVE_MARGIN_LENGTHS = 4.0  # vehicles this many lengths before their route's end leave (highway-env: 4)
+
+
+class World:
+    """A seeded traffic world built from a :class:`~coopdrive.scenario.ScenarioConfig`.
+
+    Public state after :meth:`reset`: ``time_s``, ``occluders``, ``lane_map``,
+    ``ground_map``, ``layout``; per ego (index i, agent name ``ego_names[i]``):
+    :meth:`route`, :meth:`nav_command`, :meth:`ego_status`.
+    """
+
+    def __init__(self, scenario):
+        self.scenario = scenario
+        self.layout = build_layout(scenario.world)
+        self.lane_map = lane_map(self.layout)
+        self.ground_map = ground_map(self.layout)
+        self.ego_names = tuple(f"ego_{i}" for i in range(len(scenario.egos)))
+        self.occluders: tuple[Occluder, ...] = place_occluders(scenario.occluders, None)
+        check_off_lanes(self.occluders, [(lane.key, lane.centreline) for lane in self.lane_map.vehicle_lanes()])
+        templates = [p for p in self.layout.walk_paths if not path_blocked(p.points, self.occluders)]
+        if (scenario.vrus.initial_pedestrians or scenario.vrus.initial_cyclists or scenario.vrus.pedestrian_rate_hz
+                or scenario.vrus.cyclist_rate_hz) and not templates:
+            raise ConfigError(f"vrus: the {scenario.world.network!r} network has no sidewalks or crosswalks; "
+                              "set the pedestrian and cyclist counts and rates to 0")
+        self.vrus = VruPopulation(scenario.vrus, templates, len(self.layout.crosswalks))
+        check_egos(self.scenario.egos, self.layout)
+        self.crosswalk_centers = np.array([c.polygon.mean(axis=0) for c in self.layout.crosswalks]).reshape(-1, 2)
+        self.routes = RouteBook(self.layout)
+        self.time_s = 0.0
+        self.egos: list[EgoVehicle] = []
+        self.traffic: list[TrafficVehicle] = []
+        self.road: WorldRoad | None = None
+
+    def _occluder_geometry(self) -> tuple[list[np.ndarray], np.ndarray]:
+        """Occluder polygons and their (O, 4) bounds (x_min, y_min, x_max, y_max) [m]."""
+        polys = [o.polygon for o in self.occluders]
+        bounds = np.array([[*p.min(axis=0), *p.max(axis=0)] for p in polys]).reshape(-1, 4)
+        return polys, bounds
+
+    def route_crosswalks(self, route: Route) -> np.ndarray:
+        """(K, 3) crosswalks along a route: (crosswalk id, entry s [m], exit s [m])."""
+        return self.routes.crosswalks(route.lanes[0], route.destination)
+
+    def _new_uid(self) -> int:
+        self._uid += 1
+        return self._uid - 1
+
+    # ------------------------------------------------------------------ reset
+    def reset(self, seed: int | None = None) -> Snapshot:
+        """Start a new episode; the same seed gives the same episode, bit for bit."""
+        sc = self.scenario
+        streams = np.random.SeedSequence(seed).spawn(5)
+        self.rng_traffic, self.rng_vru, self.rng_ego, self.rng_occ, self.rng_spare = (
+            np.random.default_rng(s) for s in streams)
+        self._uid = 0
+        self.time_s = 0.0
+        self._frame_count = 0
+        self._yields: frozenset = frozenset()
+        self._kin = None
+        self.occluders = place_occluders(sc.occluders, self.rng_occ)
+        self._occ_geom = self._occluder_geometry()
+        self.road = WorldRoad(self.layout.network, self.rng_traffic)
+        self.egos, self.traffic = [], []
+        ego_plan = choose_starts(self.scenario.egos, self.layout, self.routes, self.rng_ego)  # before traffic: ids and routes do not depend on it
+        for _ in range(len(sc.egos)):
+            self._new_uid()  # egos own ids 0 .. n-1
+        self.vrus.reset(self.rng_vru, self._new_uid)
+        n = sc.traffic.initial_vehicles
+        for i in range(n):
+            self._spawn_traffic(along=float(np.linspace(0.0, 0.8, max(n, 1))[i]))
+        for _ in range(int(round(sc.traffic.warmup_s / FRAME_DT_S))):
+            self._frame(controls=None)
+            if self._frame_count % FRAMES_PER_STEP == 0:
+                self._end_of_step()
+        self.time_s, self._frame_count = 0.0, 0
+        for i, (cfg, lane_index, itinerary, s, v) in enumerate(ego_plan):
+            lane = self.layout.lane(lane_index)
+            ego = EgoVehicle(self.road, lane.position(s, 0.0), lane.heading_at(s), v, lane_index, itinerary,
+                             cfg, uid=i, name=self.ego_names[i])
+            ego.cw_key = (lane_index, itinerary.destination)
+            self.egos.append(ego)
+            clear = cfg.clear_radius_m
+            self.traffic = [t for t in self.traffic if np.hypot(*(t.position - ego.position)) >= clear]
+        self.road.vehicles = list(self.egos) + list(self.traffic)
+        self._kin = None
+        return self.snapshot()
+
+    def _spawn_traffic(self, along: float | None = None) -> None:
+        """One vehicle on a random entry: at fraction ``along`` of the entry lane at reset,
+        else at its start; dropped if it would start too close to anyone."""
+        tc = self.scenario.traffic
+        if len(self.traffic) >= tc.max_vehicles:
+            return
+        rng = self.rng_traffic
+        entry = str(rng.choice(self.layout.traffic_entries))
+        maneuver = str(rng.choice(sorted(self.layout.exits[entry])))
+        lane_index = self.layout.entries[entry]
+        if entry.startswith("lane"):  # multi-lane roads: any lane of the entry road
+            lanes = self.layout.network.graph[lane_index[0]][lane_index[1]]
+            lane_index = (lane_index[0], lane_index[1], int(rng.integers(len(lanes))))
+        lane = self.layout.lane(lane_index)
+        s = (along * lane.length if along is not None else 0.0) + SPAWN_S_M + float(rng.normal())
+        truck = bool(rng.random() < tc.truck_share)
+        speed = float(rng.uniform(*tc.initial_speed_mps))
+        desired = float(self.scenario.world.speed_limit_mps * rng.uniform(0.85, 1.0))
+        self.add_traffic(lane_index, maneuver, s, speed, truck=truck, desired_mps=desired, entry=entry,
+                         clearance_m=SPAWN_CLEARANCE_M)
+
+    def add_traffic(self, lane_index, maneuver: str, s_m: float, speed_mps: float, truck: bool = False,
+                    desired_mps: float | None = None, entry: str | None = None,
+                    clearance_m: float = 0.0) -> TrafficVehicle | None:
+        """Place one background vehicle ``s_m`` metres along ``lane_index`` (an entry lane)
+        doing ``maneuver``; None if someone is closer than ``clearance_m`` [m]."""
+        tc = self.scenario.traffic
+        entry = entry or next(e for e, li in self.layout.entries.items() if li[:2] == lane_index[:2])
+        destination = self.layout.exits[entry][maneuver]
+        lane = self.layout.lane(lane_index)
+        s = float(np.clip(s_m, 0.0, lane.length - 1.0))
+        size = tc.truck_size_m if truck else tc.car_size_m
+        position = lane.position(s, 0.0)
+        others = [v.position for v in self.traffic] + [v.position for v in self.egos]
+        if clearance_m and others and np.hypot(*(np.array(others) - position).T).min() < clearance_m + (size[0] - 5.0):
+            return None
+        desired = self.scenario.world.speed_limit_mps if desired_mps is None else desired_mps
+        v = TrafficVehicle(self.road, position, lane.heading_at(s), speed_mps, lane_index,
+                           self.routes.route(lane_index, destination), tc, size, desired, uid=self._new_uid())
+        v.cw_key = (lane_index, destination)
+        v.randomize_behavior()
+        self.traffic.append(v)
+        self.road.vehicles = list(self.egos) + list(self.traffic)
+        self._kin = None
+        return v
+
+    def add_vru(self, template: int, s_m: float, kind: ObjectClass = ObjectClass.PEDESTRIAN, speed_mps: float = 1.3,
+                wait_s: float = 0.0, dart: bool = False) -> int:
+        """Place a pedestrian or cyclist on walking path ``template`` (an index into
+        ``vrus.templates``) at arc length ``s_m`` [m]; returns its id."""
+        uid = self._new_uid()
+        self.vrus.add(uid, kind, template, s_m, speed=speed_mps, wait_s=wait_s, dart=dart)
+        return uid
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, plans: Sequence[np.ndarray | None] | dict | np.ndarray | None = None,
+             controls: Sequence[tuple[float, float]] | np.ndarray | None = None,
+             on_frame: Callable[[Snapshot], None] | None = None) -> Snapshot:
+        """One policy step (0.5 s): adopt new plans, run 5 frames, return the snapshot.
+
+        ``plans``: per ego (sequence, (n_egos, 6, 2) array, or dict by agent name), step-wise
+        displacements (6, 2) [m] in the ego frame now, or None to keep following the last
+        plan. ``controls``: per ego (steering [rad], left positive; acceleration [m/s^2])
+        held for the 5 frames instead of the tracker. ``on_frame`` is called with the
+        snapshot after every frame (10 Hz sensors).
+        """
+        if self.road is None:
+            raise RuntimeError("call World.reset(seed) before World.step")
+        if isinstance(plans, dict):
+            unknown = sorted(set(plans) - set(self.ego_names))
+            if unknown:
+                raise KeyError(f"unknown agents {unknown}; egos are {list(self.ego_names)}")
+            plans = [plans.get(name) for name in self.ego_names]
+        if plans is not None:
+            if len(plans) != len(self.egos):
+                raise ValueError(f"{len(plans)} plans for {len(self.egos)} egos")
+            for ego, plan in zip(self.egos, plans):
+                if plan is not None:
+                    ego.tracker.set_plan(plan, ego.world_xy, ego.world_heading, self.time_s)
+        if controls is not None and len(controls) != len(self.egos):
+            raise ValueError(f"{len(controls)} controls for {len(self.egos)} egos")
+        for _ in range(FRAMES_PER_STEP):
+            self._frame(controls)
+            if on_frame is not None:
+                on_frame(self.snapshot())
+        self._end_of_step()
+        return self.snapshot()
+
+    def _frame(self, controls) -> None:
+        for i, ego in enumerate(self.egos):
+            if controls is not None:
+                ego.apply(float(controls[i][0]), float(controls[i][1]))
+            else:
+                ego.drive(self.time_s)
+        if self.layout.right_of_way and self._frame_count % FRAMES_PER_STEP == 0:
+            self._regulate()
+        self._stop_gaps()
+        before = [v.position.copy() for v in self.road.vehicles]
+        self.road.act()
+        self.road.step(FRAME_DT_S)
+        self._kin = None  # vehicles moved: recompute their world-frame state once
+        snap_xy, snap_vel = self._vehicle_kinematics()
+        self.vrus.step(FRAME_DT_S, self.rng_vru, self._new_uid, self.crosswalk_centers, snap_xy, snap_vel)
+        self._collide(before)
+        for v in self.traffic:
+            if v.crashed:
+                v.crashed_time_s += FRAME_DT_S
+        self.time_s += FRAME_DT_S
+        self._frame_count += 1
+
+    def _vehicle_kinematics(self) -> tuple[np.ndarray, np.ndarray]:
+        """World positions (V, 2) [m] and velocities (V, 2) [m/s] of road.vehicles (cached
+        until the vehicles move or the list changes)."""
+        vs = self.road.vehicles
+        if self._kin is not None and self._kin[0] == len(vs):
+            return self._kin[1], self._kin[2]
+        if not vs:
+            return np.zeros((0, 2)), np.zeros((0, 2))
+        state = np.array([(v.position[0], v.position[1], v.heading, v.speed) for v in vs])  # highway-env frame
+        xy = hw_to_world_xy(state[:, :2])
+        vel = hw_to_world_xy(state[:, 3:4] * np.stack([np.cos(state[:, 2]), np.sin(state[:, 2])], axis=-1))
+        self._kin = (len(vs), xy, vel)
+        return xy, vel
+
+    def _regulate(self) -> None:
+        vs = self.road.vehicles
+        if len(vs) < 2:
+            return
+        xy, _ = self._vehicle_kinematics()
+        stop, self._yields = rules.right_of_way(
+            routes=[v.itinerary for v in vs], progress=np.array([v.route_progress for v in vs]),
+            speed=np.array([v.speed for v in vs]), position=xy,
+            heading=hw_to_world_heading(np.array([v.heading for v in vs])),
+            length=np.array([v.LENGTH for v in vs]), width=np.array([v.WIDTH for v in vs]),
+            priority=np.array([v.lane.priority for v in vs]), road_key=[v.lane_index[:2] for v in vs],
+            next_key=[next_road_of(v, v.lane_index) for v in vs],
+            uid=np.array([v.uid for v in vs]), previous=self._yields,
+        )
+        for v, s in zip(vs, stop):
+            v.yield_stop_s = float(s)
+
+    def _stop_gaps(self) -> None:
+        """Where each vehicle must stop: crosswalks in use and right-of-way points.
+
+        Traffic brakes for ``stop_gap``; egos only carry it (``EgoVehicle.stop_gap``) as a
+        hint for scripted drivers, their policy decides.
+        """
+        vs = self.road.vehicles
+        if not vs:
+            return
+        front = np.array([v.route_progress + v.LENGTH / 2 for v in vs])
+        if self.layout.crosswalks and self.scenario.traffic.crosswalk_yield:
+            on, ready = self.vrus.crosswalk_state()
+            ivs = [self.routes.crosswalks(*v.cw_key) for v in vs]
+            k = max(len(iv) for iv in ivs)
+            padded = np.full((len(vs), k, 3), -1.0)
+            for r, iv in enumerate(ivs):
+                padded[r, :len(iv)] = iv
+            cw = rules.crosswalk_gaps(front, np.array([v.speed for v in vs]), padded, on, ready)
+        else:
+            cw = np.full(len(vs), np.inf)
+        for v, g, f in zip(vs, cw, front):
+            y = v.yield_stop_s - f
+            committed = y < -1.0 and v.speed >= rules.STOPPED_MPS  # moving past its stop point: clear the junction
+            v.stop_gap = min(g, np.inf if committed else max(y, 0.0))
+
+    def _collide(self, before: list[np.ndarray]) -> None:
+        vs = self.road.vehicles
+        if not vs:
+            return
+        xy, _ = self._vehicle_kinematics()
+        heading = hw_to_world_heading(np.array([v.heading for v in vs]))
+        size = np.array([(v.LENGTH, v.WIDTH) for v in vs])
+        contacts = frame_contacts(xy, heading, size, self._occ_geom, self.vrus.state() if len(self.vrus) else None)
+        for i, j in contacts.vehicle_pairs:
+            self._crash(vs[i], "vehicle")
+            self._crash(vs[j], "vehicle")
+        for i in contacts.into_occluder:
+            v = vs[i]
+            v.position = before[i]  # solid: it stops where it was, it does not enter
+            v.speed = 0.0
+            v.on_state_update()
+            self._kin = None
+            self._crash(v, "occluder")
+        if len(contacts.vrus_struck):
+            self.vrus.strike(contacts.vrus_struck)
+            for i in contacts.vehicles_striking:
+                self._crash(vs[i], "vru")
+
+    @staticmethod
+    def _crash(v, kind: str) -> None:
+        if isinstance(v, EgoVehicle) and not v.hit_kind:
+            v.hit_kind = kind
+        v.crashed = True
+
+    def _end_of_step(self) -> None:
+        tc = self.scenario.traffic
+        keep = []
+        for v in self.traffic:
+            leaving = v.route_progress >= v.itinerary.length - LEAVE_MARGIN_LENGTHS * v.LENGTH
+            if not leaving and v.crashed_time_s < tc.crash_clear_s:
+                keep.append(v)
+        self.traffic = keep
+        self.road.vehicles = list(self.egos) + list(self.traffic)
+        self._kin = None
+        if self.rng_traffic.random() < tc.spawn_probability:
+            self._spawn_traffic()
+
+    # ------------------------------------------------------------------ outputs
+    def snapshot(self) -> Snapshot:
+        """Ground truth of every road user now: egos first, then traffic, then VRUs."""
+        vs = self.road.vehicles
+        n_v = len(vs)
+        if n_v:
+            xy, vel = self._vehicle_kinematics()
+            heading = hw_to_world_heading(np.array([v.heading for v in vs], dtype=np.float64))
+            size = np.array([[v.LENGTH, v.WIDTH, v.height] for v in vs], dtype=np.float64)
+            ids = np.array([v.uid for v in vs], dtype=np.int64)
+        else:
+            xy = vel = np.zeros((0, 2))
+            heading = np.zeros(0)
+            size = np.zeros((0, 3))
+            ids = np.zeros(0, dtype=np.int64)
+        p_xy, p_h, p_v, p_size = self.vrus.state()
+        return Snapshot(
+            time_s=round(self.time_s, 9),
+            ids=np.concatenate([ids, self.vrus.uid]).astype(np.int64),
+            classes=np.concatenate([np.full(n_v, ObjectClass.VEHICLE, dtype=np.int8), self.vrus.cls]).astype(np.int8),
+            position=np.concatenate([xy, p_xy]).astype(np.float64),
+            heading=np.concatenate([np.asarray(heading).reshape(-1), p_h]).astype(np.float64),
+            velocity=np.concatenate([vel, p_v[:, None] * np.stack([np.cos(p_h), np.sin(p_h)], -1)]).astype(np.float64),
+            length=np.concatenate([size[:, 0], p_size[:, 0]]),
+            width=np.concatenate([size[:, 1], p_size[:, 1]]),
+            height=np.concatenate([size[:, 2], p_size[:, 2]]),
+            ego_rows=tuple(range(len(self.egos))),
+        )
+
+    @property
+    def done(self) -> bool:
+        """The episode's time is up (``world.duration_s``)."""
+        return self.time_s >= self.scenario.world.duration_s - 1e-9
+
+    def route(self, i: int) -> Route:
+        return self.egos[i].itinerary
+
+    def nav_command(self, i: int) -> NavCommand:
+        """Navigation command of ego ``i`` from its route (never from its future motion)."""
+        return self.ego_status(i).nav
+
+    def ego_status(self, i: int) -> EgoStatus:
+        return self.egos[i].status()
+
+    def ego_pose(self, i: int) -> tuple[np.ndarray, float, float]:
+        """World position (2,) [m], heading [rad] and speed [m/s] of ego ``i``."""
+        e = self.egos[i]
+        return e.world_xy, e.world_heading, float(e.speed)
+
+    def render(self, overlays=None, size_px: int = 600, view_m: float | None = None,
+               center: tuple[float, float] | None = None) -> np.ndarray:
+        """Top-down debug image (H, W, 3) uint8; see :func:`coopdrive.sim.render.render_world`."""
+        from coopdrive.sim.render import render_world
+
+        return render_world(self, overlays=overlays, size_px=size_px, view_m=view_m, center=center)
