@@ -67,29 +67,27 @@ class KParams:
         check(self.k >= 1, "k", self.k, ">= 1")
 
 
-@register("rsu", "none", NoParams)
-class SendNothing:
-    """Never sends: the no-V2X baseline with the RSU present."""
+class RsuPolicy:
+    """Base of the RSU policies: keeps its params; stateless unless a subclass says so."""
 
-    def __init__(self, params: NoParams) -> None:
+    def __init__(self, params) -> None:
         self.params = params
 
     def reset(self, rng: np.random.Generator) -> None:
-        pass
+        """Start an episode (policies that draw random numbers keep ``rng``)."""
+
+
+@register("rsu", "none", NoParams)
+class SendNothing(RsuPolicy):
+    """Never sends: the no-V2X baseline with the RSU present."""
 
     def __call__(self, obs: Observation) -> np.ndarray:
         return np.zeros(len(obs["tracks_mask"]), dtype=np.float32)
 
 
 @register("rsu", "all", NoParams)
-class SendAllByRange:
+class SendAllByRange(RsuPolicy):
     """Everything the budget allows, nearest to the RSU first."""
-
-    def __init__(self, params: NoParams) -> None:
-        self.params = params
-
-    def reset(self, rng: np.random.Generator) -> None:
-        pass
 
     def __call__(self, obs: Observation) -> np.ndarray:
         tracks, mask = _tracks(obs)
@@ -99,14 +97,8 @@ class SendAllByRange:
 
 
 @register("rsu", "nearest-k", KParams)
-class NearestK:
+class NearestK(RsuPolicy):
     """The k tracks nearest to any ego (by its latest BSM)."""
-
-    def __init__(self, params: KParams) -> None:
-        self.params = params
-
-    def reset(self, rng: np.random.Generator) -> None:
-        pass
 
     def __call__(self, obs: Observation) -> np.ndarray:
         tracks, mask = _tracks(obs)
@@ -117,11 +109,11 @@ class NearestK:
 
 
 @register("rsu", "random-k", KParams)
-class RandomK:
+class RandomK(RsuPolicy):
     """k tracks drawn uniformly without replacement for every message."""
 
     def __init__(self, params: KParams) -> None:
-        self.params = params
+        super().__init__(params)
         self.rng = np.random.default_rng(0)
 
     def reset(self, rng: np.random.Generator) -> None:
@@ -135,15 +127,9 @@ class RandomK:
 
 
 @register("rsu", "age-of-information", NoParams)
-class AgeOfInformation:
+class AgeOfInformation(RsuPolicy):
     """Round robin: the track unsent for longest goes first, so under a tight budget
     every track is refreshed in turn and the age of information stays bounded."""
-
-    def __init__(self, params: NoParams) -> None:
-        self.params = params
-
-    def reset(self, rng: np.random.Generator) -> None:
-        pass
 
     def __call__(self, obs: Observation) -> np.ndarray:
         tracks, mask = _tracks(obs)
@@ -172,7 +158,7 @@ class RiskParams:
 
 
 @register("rsu", "risk", RiskParams)
-class ConflictRisk:
+class ConflictRisk(RsuPolicy):
     """Tracks ranked by predicted conflict with each ego's route.
 
     Tracks move at constant velocity; each ego moves along its route (the points in
@@ -189,11 +175,8 @@ class ConflictRisk:
     FLOOR = 1e-3  # [1] priority of a track that poses no predicted risk
 
     def __init__(self, params: RiskParams) -> None:
-        self.params = params
+        super().__init__(params)
         self.times = np.arange(0.0, params.horizon_s + 1e-9, params.dt_s)  # (K,)
-
-    def reset(self, rng: np.random.Generator) -> None:
-        pass
 
     def risk(self, obs: Observation) -> np.ndarray:
         """(N,) risk in [0, 1] per track slot (0 for empty slots)."""

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 
 from coopdrive.scenario import ScenarioConfig
+from coopdrive.sim.autopilot import RouteFollower
 from coopdrive.sim.config import EgoConfig, OccluderConfig, TrafficConfig, VruConfig, WorldConfig
 
 CORNER_BUILDINGS = (OccluderConfig(kind="building", center=(35.0, 35.0), size=(50.0, 50.0), height_m=15.0,
@@ -20,3 +21,14 @@ def quiet(**changes) -> ScenarioConfig:
         egos=(EgoConfig(entry="south", maneuver="straight", spawn_s_m=(50.0, 50.0), speed_mps=(8.0, 8.0)),),
     )
     return dataclasses.replace(base, **changes)
+
+
+def drive(world, seed: int, steps: int) -> list:
+    """Snapshots of ``steps`` policy steps after ``reset(seed)``, egos driven by RouteFollower."""
+    follower = RouteFollower()
+    snap = world.reset(seed)
+    out = [snap]
+    for _ in range(steps):
+        snap = world.step([follower.plan(world, i, snap) for i in range(len(world.egos))])
+        out.append(snap)
+    return out

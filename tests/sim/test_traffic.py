@@ -16,17 +16,7 @@ from coopdrive.sim.config import TrafficConfig
 from coopdrive.sim.shapes import box_corners, convex_overlap
 from coopdrive.sim.world import World
 
-from sim_helpers import quiet
-
-
-def _snapshots(world: World, seed: int, steps: int) -> list:
-    ap = RouteFollower()
-    snap = world.reset(seed)
-    out = [snap]
-    for _ in range(steps):
-        snap = world.step([ap.plan(world, i, snap) for i in range(len(world.egos))])
-        out.append(snap)
-    return out
+from sim_helpers import drive, quiet
 
 
 def _same(a, b) -> bool:
@@ -59,7 +49,7 @@ def test_two_worlds_with_different_settings_are_independent():
     timid = dataclasses.replace(quiet().traffic, initial_vehicles=10, spawn_probability=0.6, warmup_s=1.0,
                                 distance_wanted_m=25.0, comfort_acc_max=1.0)
     brisk = dataclasses.replace(timid, distance_wanted_m=7.0, comfort_acc_max=6.0)
-    alone = _snapshots(World(quiet(traffic=brisk)), 5, 12)
+    alone = drive(World(quiet(traffic=brisk)), 5, 12)
     # highway-env's own intersection env assigns IDMVehicle.DISTANCE_WANTED & co on the class
     saved = {n: getattr(IDMVehicle, n) for n in ("DISTANCE_WANTED", "COMFORT_ACC_MAX", "COMFORT_ACC_MIN")}
     env = gym.make("intersection-v0")
@@ -84,5 +74,5 @@ def test_world_never_mutates_highway_env_classes():
     before = {n: getattr(IDMVehicle, n) for n in names}
     world = World(quiet(traffic=TrafficConfig(initial_vehicles=8, spawn_probability=0.6, distance_wanted_m=30.0,
                                               comfort_acc_max=1.5, comfort_acc_min=-1.0, politeness=0.7)))
-    _snapshots(world, 2, 6)
+    drive(world, 2, 6)
     assert {n: getattr(IDMVehicle, n) for n in names} == before

@@ -7,26 +7,15 @@ import numpy as np
 import pytest
 
 from coopdrive.sensors.ground import GroundMap
-from coopdrive.sim.autopilot import RouteFollower
 from coopdrive.sim.config import EgoConfig
 from coopdrive.sim.render import Overlays
 from coopdrive.sim.routes import NavCommand
 from coopdrive.sim.truth import ObjectClass
 from coopdrive.sim.world import World
 
-from sim_helpers import quiet
+from sim_helpers import drive, quiet
 
 FIELDS = ("time_s", "ids", "classes", "position", "heading", "velocity", "length", "width", "height", "ego_rows")
-
-
-def _episode(world: World, seed: int, steps: int = 16):
-    ap = RouteFollower()
-    snap = world.reset(seed)
-    out = [snap]
-    for _ in range(steps):
-        snap = world.step([ap.plan(world, i, snap) for i in range(len(world.egos))])
-        out.append(snap)
-    return out
 
 
 def _identical(a, b) -> bool:
@@ -35,17 +24,17 @@ def _identical(a, b) -> bool:
 
 
 def test_same_seed_same_episode_bit_for_bit(occluded):
-    first = _episode(World(occluded), seed=11)
-    again = _episode(World(occluded), seed=11)
+    first = drive(World(occluded), 11, 16)
+    again = drive(World(occluded), 11, 16)
     world = World(occluded)
-    _episode(world, seed=3)
-    reused = _episode(world, seed=11)  # a world reset again gives the same episode too
+    drive(world, 3, 16)
+    reused = drive(world, 11, 16)  # a world reset again gives the same episode too
     assert _identical(first, again) and _identical(first, reused)
-    assert not _identical(first, _episode(World(occluded), seed=12))
+    assert not _identical(first, drive(World(occluded), 12, 16))
 
 
 def test_snapshot_contract(occluded):
-    snaps = _episode(World(occluded), seed=2, steps=10)
+    snaps = drive(World(occluded), 2, 10)
     seen: dict[int, int] = {}
     for s in snaps:
         n = len(s)
