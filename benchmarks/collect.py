@@ -5,12 +5,11 @@ sample, and the writer's share of the workers' time, measured in the same run.
     python benchmarks/collect.py --quick    # 12 episodes per configuration
     python benchmarks/collect.py --json     # last line: one JSON object
 
-The episodes come from the synthetic source (coopdrive.data.synthetic), not the
-simulator: kinematic road users, a flat-shaded camera, and the real V2X path (tracks
--> UPER SDSM -> channel -> decoded tokens). ``--step-cost-ms`` burns that much CPU per
-policy step to stand in for the env's own cost (highway-env, sensors, tracker), so the
-writer's share is measured against a realistic amount of work; the synthetic frames
-compress far better than rendered ones, so bytes per sample is a lower bound.
+By default the episodes come from the simulator (``--source env``: the expert ego and
+the risk RSU policy in ``intersection-occluded``, as ``coopdrive collect`` runs them).
+``--source synthetic`` uses coopdrive.data.synthetic instead: kinematic road users, a
+flat-shaded camera and the real V2X path, with ``--step-cost-ms`` of CPU per step
+standing in for the env (its frames compress far better than rendered ones).
 Targets: 2 workers >= 1.8x one worker on 2 free cores; writer < 10 % of worker time.
 """
 
@@ -32,8 +31,11 @@ import numpy as np  # noqa: E402
 
 from coopdrive.data import schema as S  # noqa: E402
 from coopdrive.data.collect import collect  # noqa: E402
-from coopdrive.data.sources import plan_specs  # noqa: E402
+from coopdrive.data.sources import get_source, plan_specs  # noqa: E402
 from coopdrive.data.synthetic import SyntheticSource  # noqa: E402
+
+
+ENV_SCENARIO = "intersection-occluded"
 
 
 def _work_unit(n: int) -> int:
@@ -61,11 +63,20 @@ def machine_scaling(units: int = 48, size: int = 16000) -> float:
     return times[0] / times[1]
 
 
-def _run(out: Path, source: SyntheticSource, episodes: int, workers: int) -> dict:
-    specs = plan_specs("bench", source.config(), episodes, base_seed=0)
+def _source(kind: str, steps: int, step_cost_ms: float) -> tuple[str, object, dict, dict]:
+    """(scenario name, source, resolved config, replay context) of the benchmark's episodes."""
+    if kind == "synthetic":
+        source = SyntheticSource(steps=steps, egos=1, v2x=True, step_cost_s=step_cost_ms / 1e3)
+        return "bench", source, source.config(), source.replay_context().to_dict()
+    resolved = get_source(ENV_SCENARIO, "expert", "rsu-risk")
+    return ENV_SCENARIO, resolved.source, resolved.config, resolved.replay
+
+
+def _run(out: Path, kind: tuple, episodes: int, workers: int) -> dict:
+    scenario, source, config, replay = kind
+    specs = plan_specs(scenario, config, episodes, base_seed=0)
     start = time.perf_counter()
-    result = collect(out, source, specs, workers, shard_episodes=1, progress=False,
-                     replay={"bench": source.replay_context().to_dict()})
+    result = collect(out, source, specs, workers, shard_episodes=1, progress=False, replay={scenario: replay})
     wall = time.perf_counter() - start
     # steady state: after each worker's first shard (start-up: spawn, imports, the ASN.1
     # compile), rows per second until the last shard; a long collection converges to it
@@ -83,15 +94,17 @@ def _run(out: Path, source: SyntheticSource, episodes: int, workers: int) -> dic
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--quick", action="store_true", help="12 episodes per configuration instead of 40")
+    p.add_argument("--quick", action="store_true", help="6 episodes per configuration instead of 24")
     p.add_argument("--episodes", type=int, help="episodes per configuration (overrides --quick)")
     p.add_argument("--steps", type=int, default=20, help="policy steps per episode (default 20 = 10 s)")
     p.add_argument("--step-cost-ms", type=float, default=20.0,
                    help="CPU per policy step standing in for the env (default 20 ms)")
+    p.add_argument("--source", choices=("env", "synthetic"), default="env",
+                   help="the simulator (default) or the synthetic stand-in")
     p.add_argument("--json", action="store_true", help="end with one JSON object")
     args = p.parse_args(argv)
-    episodes = args.episodes or (12 if args.quick else 40)
-    source = SyntheticSource(steps=args.steps, egos=1, v2x=True, step_cost_s=args.step_cost_ms / 1e3)
+    episodes = args.episodes or (6 if args.quick else 24)
+    source = _source(args.source, args.steps, args.step_cost_ms)
     tmp = Path(tempfile.mkdtemp(prefix="coopdrive-bench-"))
     try:
         baseline_before = machine_scaling()
@@ -104,8 +117,9 @@ def main(argv: list[str] | None = None) -> int:
     steady = two["steady_samples_per_s"] / one["steady_samples_per_s"]
     baseline = (baseline_before + baseline_after) / 2
     raw = S.camera_bytes()
-    print(f"collection benchmark: synthetic source, {episodes} episodes x {args.steps} steps, "
-          f"{args.step_cost_ms:.0f} ms env stand-in per step, {os.cpu_count()} CPUs")
+    what = (f"synthetic source, {args.steps} steps per episode, {args.step_cost_ms:.0f} ms env stand-in per step"
+            if args.source == "synthetic" else f"{ENV_SCENARIO} (expert ego, risk RSU), 20 s episodes")
+    print(f"collection benchmark: {what}, {episodes} episodes per run, {os.cpu_count()} CPUs")
     print(f"{'workers':>7}  {'samples':>7}  {'wall s':>7}  {'first shard s':>13}  {'samples/s':>9}  "
           f"{'steady samples/s':>16}  {'B/sample':>8}  {'writer ms/sample':>16}  {'writer share':>12}")
     for r in runs:
@@ -121,7 +135,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"writer share of worker time: {100 * one['writer_share']:.1f} % (target < 10 %)")
     if args.json:
         print(json.dumps({"runs": runs, "scaling": ratio, "steady_scaling": steady, "machine_scaling": baseline, "camera_raw_bytes": raw,
-                          "step_cost_ms": args.step_cost_ms, "episodes": episodes, "steps": args.steps}))
+                          "source": args.source, "episodes": episodes}))
     return 0
 
 
