@@ -17,7 +17,9 @@ from coopdrive import __version__
 from coopdrive.config import ConfigError, preset_names, preset_summary, read_toml, resolve_preset
 
 # Modules that contribute sub-commands, in the order --help lists them.
-COMMAND_MODULES = ("coopdrive.cli", "coopdrive.v2x.cli", "coopdrive.data.cli")
+COMMAND_MODULES = (
+    "coopdrive.cli", "coopdrive.demo", "coopdrive.eval_cli", "coopdrive.data.cli", "coopdrive.v2x.cli",
+)
 
 
 def add_commands(subparsers: argparse._SubParsersAction) -> None:

@@ -1,0 +1,246 @@
+"""Closed-loop evaluation: ego and RSU policies driving seeded episodes of a scenario.
+
+:func:`evaluate` runs ``episodes`` episodes with seeds ``seed, seed + 1, ...`` (the
+same call gives the same numbers, bit for bit) and returns a summary dict with the
+per-episode records. Conventions, named in every summary (``conventions``):
+
+- unit: the episode. In a multi-ego scenario an episode counts as a collision (at
+  fault, off-road, arrived) if any of its egos did, and continuous metrics are the mean
+  over its egos;
+- route completion: the share of the route from the ego's start to its arrival point
+  (``ARRIVED_MARGIN_M`` before the route's end) that it drove, clipped to [0, 1], 1 once
+  arrived (CARLA-style, measured from the start, not from the route's origin);
+- progress: metres along the route driven in the episode;
+- comfort: the mean over steps of the environment's |jerk| [m/s^3] and |lateral
+  acceleration| [m/s^2] terms, and the share of steps over the NAVSIM comfort bounds
+  (|jerk| 8.37 m/s^3, |a_lat| 4.89 m/s^2);
+- min TTC: the smallest constant-velocity time to collision [s] (coopdrive.rewards),
+  capped at its 5 s horizon;
+- bytes/s: SDSM + MAP bytes each RSU put on the air per second of episode (UPER,
+  MessageFrame included, no security envelope);
+- intervals: 95 %; Wilson score interval for rates, Student-t for means.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable, Sequence
+
+import numpy as np
+from scipy import stats
+
+import coopdrive.policies.ego  # noqa: F401  (registers the ego policies)
+from coopdrive.config import preset_names
+from coopdrive.environment.parallel import CoopDriveEnv
+from coopdrive.policies.registry import make_agent
+from coopdrive.rewards import TTC_HORIZON_S, time_to_collision
+from coopdrive.sim.config import STEP_DT_S
+from coopdrive.sim.ego import ARRIVED_MARGIN_M
+
+CONFIDENCE = 0.95  # [1] level of every interval
+JERK_LIMIT = 8.37  # [m/s^3] NAVSIM comfort bound on |jerk|
+LAT_ACCEL_LIMIT = 4.89  # [m/s^2] NAVSIM comfort bound on |lateral acceleration|
+RATES = ("collision", "at_fault", "off_road", "arrived")
+MEANS = ("route_completion", "progress_m", "time_s", "mean_speed_mps", "jerk", "lateral_accel",
+         "comfort_violation", "min_ttc_s", "hidden_share")
+CONVENTIONS = {
+    "unit": "episode (multi-ego: any ego for rates, mean over egos otherwise)",
+    "route_completion": f"(s_end - s_start) / (route_length - {ARRIVED_MARGIN_M:g} m - s_start), clipped to [0, 1]; 1 once arrived",
+    "comfort": f"mean |jerk| m/s^3 and |a_lat| m/s^2 per step; violation = share of steps over {JERK_LIMIT} / {LAT_ACCEL_LIMIT}",
+    "min_ttc_s": f"constant-velocity TTC, capped at {TTC_HORIZON_S:g} s",
+    "bytes_per_s": "SDSM + MAP UPER bytes on the air per RSU per second, MessageFrame included, no security envelope",
+    "interval": "95 %: Wilson score for rates, Student-t for means",
+}
+
+
+def wilson(k: int, n: int, confidence: float = CONFIDENCE) -> tuple[float, float]:
+    """Wilson score interval of a rate k/n (both ends in [0, 1]); (0, 1) when n = 0."""
+    if n == 0:
+        return 0.0, 1.0
+    z = float(stats.norm.ppf(0.5 + confidence / 2))
+    p = k / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def t_interval(x: Sequence[float], confidence: float = CONFIDENCE) -> tuple[float, float, float]:
+    """(mean, low, high) Student-t interval of the mean; the interval is the mean itself
+    for one sample and when all samples are equal."""
+    a = np.asarray(x, dtype=np.float64)
+    if a.size == 0:
+        return math.nan, math.nan, math.nan
+    m = float(a.mean())
+    if a.size < 2 or float(a.std()) == 0.0:
+        return m, m, m
+    half = float(stats.t.ppf(0.5 + confidence / 2, a.size - 1) * a.std(ddof=1) / math.sqrt(a.size))
+    return m, m - half, m + half
+
+
+def summarize(records: list[dict], rsu_names: Sequence[str]) -> dict:
+    """Rates (with Wilson intervals) and means (with t intervals) over episode records."""
+    n = len(records)
+    out: dict = {"episodes": n}
+    for key in RATES:
+        k = int(sum(bool(r[key]) for r in records))
+        lo, hi = wilson(k, n)
+        out[key] = {"rate": k / n if n else math.nan, "count": k, "low": lo, "high": hi}
+    for key in MEANS:
+        m, lo, hi = t_interval([r[key] for r in records])
+        out[key] = {"mean": m, "low": lo, "high": hi}
+    out["bytes_per_s"] = {}
+    for name in rsu_names:
+        m, lo, hi = t_interval([r["bytes_per_s"][name] for r in records])
+        out["bytes_per_s"][name] = {"mean": m, "low": lo, "high": hi}
+    return out
+
+
+def _terms(info: dict) -> dict:
+    """The reward terms of an ego's info (nested ``terms`` or flat ``term_*`` keys)."""
+    if "terms" in info:
+        return info["terms"]
+    return {k[len("term_"):]: v for k, v in info.items() if k.startswith("term_")}
+
+
+class _EgoTally:
+    """Per-ego accumulators of one episode."""
+
+    def __init__(self, start_m: float, length_m: float):
+        self.start, self.length = start_m, length_m
+        self.end = start_m
+        self.steps = 0
+        self.jerk = self.lat = self.violations = 0.0
+        self.min_ttc = TTC_HORIZON_S
+        self.hidden = self.near_steps = 0
+        self.flags = {"collision": False, "at_fault": False, "off_road": False, "arrived": False}
+
+    def update(self, info: dict, ttc: float) -> None:
+        t = _terms(info)
+        self.steps += 1
+        self.end = float(info["progress_m"])
+        self.jerk += t["jerk"]
+        self.lat += t["lateral_accel"]
+        self.violations += float(t["jerk"] > JERK_LIMIT or t["lateral_accel"] > LAT_ACCEL_LIMIT)
+        self.min_ttc = min(self.min_ttc, ttc)
+        self.hidden += int(info["hidden"] > 0)
+        self.flags["collision"] |= bool(info["crashed"])
+        self.flags["at_fault"] |= bool(t["at_fault"] > 0)
+        self.flags["off_road"] |= bool(info["off_road"])
+        self.flags["arrived"] |= bool(info["arrived"]) and not bool(info["crashed"])
+
+    def record(self) -> dict:
+        span = max(self.length - ARRIVED_MARGIN_M - self.start, 1e-6)
+        completion = 1.0 if self.flags["arrived"] else float(np.clip((self.end - self.start) / span, 0.0, 1.0))
+        time_s = self.steps * STEP_DT_S
+        steps = max(self.steps, 1)
+        return {**self.flags, "route_completion": completion, "progress_m": self.end - self.start, "time_s": time_s,
+                "mean_speed_mps": (self.end - self.start) / max(time_s, STEP_DT_S), "jerk": self.jerk / steps,
+                "lateral_accel": self.lat / steps, "comfort_violation": self.violations / steps,
+                "min_ttc_s": self.min_ttc, "hidden_share": self.hidden / steps}
+
+
+def rsu_preset(name: str) -> str:
+    """An RSU preset by its policy's short name ("risk" -> "rsu-risk"), its full name or a path."""
+    if name.endswith(".toml") or name in preset_names("agents"):
+        return name
+    return f"rsu-{name}" if f"rsu-{name}" in preset_names("agents") else name
+
+
+def frame_of(env: CoopDriveEnv, obs: dict) -> np.ndarray:
+    """(H, W, 3) uint8 GIF frame: the top-down view (camera-visible users, RSU tracks,
+    delivered messages) over the first ego's current camera image, scaled to its width."""
+    top = env.render()
+    cam = obs.get(env.ego_names[0], {}).get("camera") if obs else None
+    if cam is None:
+        return top
+    img = np.transpose(cam[-1], (1, 2, 0))  # (H, W, 3) the frame at t
+    scale = max(1, top.shape[1] // img.shape[1])
+    img = np.repeat(np.repeat(img, scale, axis=0), scale, axis=1)
+    strip = np.zeros((img.shape[0], top.shape[1], 3), np.uint8)
+    strip[:, : min(img.shape[1], top.shape[1])] = img[:, : top.shape[1]]
+    return np.concatenate([top, strip], axis=0)
+
+
+def write_gif(path: str, frames: list[np.ndarray]) -> None:
+    """Write the frames as a GIF at the policy rate (2 frames per second), looping."""
+    import imageio.v2 as imageio
+
+    imageio.mimsave(path, frames, duration=STEP_DT_S * 1000, loop=0)
+
+
+def run_episode(env: CoopDriveEnv, egos: dict, rsus: dict, seed: int,
+                on_step: Callable[[CoopDriveEnv, dict], None] | None = None, max_steps: int | None = None) -> dict:
+    """One closed-loop episode; its record (flags, metrics, bytes, per-ego records)."""
+    obs, infos = env.reset(seed=seed)
+    for k, (name, policy) in enumerate({**egos, **rsus}.items()):
+        policy.reset(np.random.default_rng([seed, k]))
+    tally = {a: _EgoTally(infos[a]["progress_m"], infos[a]["route_length_m"]) for a in env.ego_names}
+    sent = dict.fromkeys(env.rsu_names, 0)
+    steps = 0
+    if on_step is not None:
+        on_step(env, obs)
+    while env.agents and (max_steps is None or steps < max_steps):
+        actions = {}
+        for a in env.agents:
+            if a in egos:
+                ctx = env.ego_context(a, privileged=egos[a].privileged)
+                actions[a] = egos[a].plan(obs[a], ctx)
+            else:
+                actions[a] = rsus[a](obs[a])
+        obs, _, _, _, infos = env.step(actions)
+        steps += 1
+        for a, info in infos.items():
+            if a in tally:
+                row = env.snapshot.ego_rows[env.ego_names.index(a)]
+                tally[a].update(info, time_to_collision(env.snapshot, row))
+            elif a in sent:
+                sent[a] += int(info["bytes_sent"])
+        if on_step is not None:
+            on_step(env, obs)
+    per_ego = {a: t.record() for a, t in tally.items()}
+    rec: dict = {"seed": int(seed), "steps": steps}
+    for key in RATES:
+        rec[key] = any(r[key] for r in per_ego.values())
+    for key in MEANS:
+        rec[key] = float(np.mean([r[key] for r in per_ego.values()]))
+    duration = max(steps, 1) * STEP_DT_S
+    rec["bytes_per_s"] = {n: sent[n] / duration for n in env.rsu_names}
+    rec["egos"] = per_ego
+    return rec
+
+
+def evaluate(scenario: str, ego: str, rsu: str, episodes: int, seed: int = 0, *,
+             overrides: Sequence[str] = (), ego_overrides: Sequence[str] = (), rsu_overrides: Sequence[str] = (),
+             render: str | None = None, render_episode: int = 0, progress: bool = True,
+             max_steps: int | None = None) -> dict:
+    """Run ``episodes`` seeded episodes; the summary dict with ``records`` (one per episode).
+
+    ``ego`` and ``rsu`` are agent presets (names or paths) used for every ego and every
+    RSU; ``overrides`` are scenario ``--set`` strings. With ``render`` (a .gif path) the
+    episode ``render_episode`` is drawn (top-down view: the ego's camera-visible users,
+    the RSU's tracks and the messages that reached the ego; the ego's camera below).
+    """
+    if episodes < 1:
+        raise ValueError(f"episodes={episodes}; expected >= 1")
+    env = CoopDriveEnv(scenario, overrides=tuple(overrides), render_mode="rgb_array" if render else None)
+    egos = {a: make_agent(ego, role="ego", overrides=ego_overrides) for a in env.ego_names}
+    rsus = {a: make_agent(rsu_preset(rsu), role="rsu", overrides=rsu_overrides) for a in env.rsu_names}
+    seeds = [seed + k for k in range(episodes)]
+    records = []
+    iterator = seeds
+    if progress:
+        from tqdm import tqdm
+
+        iterator = tqdm(seeds, desc=f"{scenario} {ego}/{rsu}", unit="ep", leave=False)
+    frames: list[np.ndarray] = []
+    for k, s in enumerate(iterator):
+        hook = None
+        if render and k == render_episode:
+            hook = lambda e, o: frames.append(frame_of(e, o))  # noqa: E731
+        records.append(run_episode(env, egos, rsus, s, on_step=hook, max_steps=max_steps))
+    summary = summarize(records, env.rsu_names)
+    if render:
+        write_gif(render, frames)
+        summary["render"] = render
+    return {"scenario": scenario, "ego": ego, "rsu": rsu, "seeds": {"first": seed, "count": episodes, "list": seeds},
+            "overrides": list(overrides), "conventions": CONVENTIONS, **summary, "records": records}

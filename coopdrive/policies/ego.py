@@ -1,0 +1,128 @@
+"""Ego driving policies: the non-privileged baselines beside the privileged expert.
+
+Every ego policy has ``privileged`` (a class attribute: does it need
+``env.ego_context(agent, privileged=True)``?), ``reset(rng)`` and
+``plan(obs, ctx) -> (6, 2) float32`` step-wise displacements [m] in the ego frame
+(x forward, y left), one per 0.5 s. They are registered by name for agent presets:
+
+| name | knows about other road users | predicts them |
+|---|---|---|
+| constant-velocity | nothing (NAVSIM's constant-velocity agent) | - |
+| idm-camera | what its camera sees (an ego without V2X) | constant velocity |
+| idm-v2x | camera + the decoded V2X objects of ``obs["v2x"]`` | constant velocity |
+| expert | the ground truth, occluded users included, and the world's rules | along their routes |
+
+The three IDM policies share one planner (:mod:`.idm`), so a comparison between them
+isolates knowledge, not planner quality.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from coopdrive.config import check
+from coopdrive.policies.expert import EnvExpert, Expert, ExpertParams
+from coopdrive.policies.idm import (PLAN_DT_S, PLAN_STEPS, Decision, IdmParams, Obstacles, constant_velocity,
+                                    plan_along_path)
+from coopdrive.policies.registry import register
+from coopdrive.sim.truth import ObjectClass
+
+# token columns (coopdrive.v2x.tokens.TOKEN_FEATURES)
+TX, TY, TL, TW, TSIN, TCOS, TVX, TVY, TPED, TCYC = 0, 1, 3, 4, 6, 7, 8, 9, 11, 12
+
+__all__ = ["ConstantVelocity", "IdmCamera", "IdmV2x", "Expert", "ExpertParams", "EnvExpert", "IdmParams",
+           "V2xParams"]
+
+
+@dataclass(frozen=True)
+class NoParams:
+    """This policy has no parameters."""
+
+
+@register("ego", "constant-velocity", NoParams)
+class ConstantVelocity:
+    """Straight ahead at the current speed (the lower bound every planner must beat)."""
+
+    privileged = False
+
+    def __init__(self, params: NoParams = NoParams()):
+        self.params = params
+
+    def reset(self, rng: np.random.Generator) -> None:
+        pass
+
+    def plan(self, obs, ctx) -> np.ndarray:
+        step = np.array([ctx.speed_mps * PLAN_DT_S, 0.0], dtype=np.float32)
+        return np.tile(step, (PLAN_STEPS, 1))
+
+
+@register("ego", "idm-camera", IdmParams)
+class IdmCamera:
+    """The shared planner on the camera-visible road users only: what an ego without
+    V2X knows. Users hidden behind buildings or trucks do not exist for it."""
+
+    privileged = False
+
+    def __init__(self, params: IdmParams = IdmParams()):
+        self.params = params
+        self.last: Decision | None = None
+
+    def reset(self, rng: np.random.Generator) -> None:
+        self.last = None
+
+    def obstacles(self, obs, ctx) -> Obstacles:
+        vis = ctx.visible
+        return constant_velocity(vis.position, vis.velocity, vis.heading, vis.length, vis.width, self.params.times,
+                                 vulnerable=vis.classes != ObjectClass.VEHICLE)
+
+    def plan(self, obs, ctx) -> np.ndarray:
+        self.last = plan_along_path(ctx.route, ctx.speed_mps, ctx.speed_limit_mps, ctx.length_m, ctx.width_m,
+                                    self.obstacles(obs, ctx), self.params)
+        return self.last.plan
+
+
+@dataclass(frozen=True)
+class V2xParams(IdmParams):
+    """The shared planner's parameters plus how V2X objects join the camera's."""
+
+    duplicate_m: float = 2.5  # [m] a V2X object this close to a camera object is the same road user
+    self_margin_m: float = 1.0  # [m] a V2X object overlapping the ego's box grown by this is the ego itself
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check(self.duplicate_m >= 0, "duplicate_m", self.duplicate_m, ">= 0")
+        check(self.self_margin_m >= 0, "self_margin_m", self.self_margin_m, ">= 0")
+
+
+@register("ego", "idm-v2x", V2xParams)
+class IdmV2x(IdmCamera):
+    """The shared planner on the camera-visible road users plus the V2X objects the
+    RSUs sent (``obs["v2x"]`` tokens, already in the ego frame)."""
+
+    def __init__(self, params: V2xParams = V2xParams()):
+        super().__init__(params)
+
+    def obstacles(self, obs, ctx) -> Obstacles:
+        camera = super().obstacles(obs, ctx)
+        tok = np.asarray(obs["v2x"], dtype=np.float64)[np.asarray(obs["v2x_mask"], dtype=bool)]  # (M, 13)
+        if not len(tok):
+            return camera
+        p = self.params
+        xy = tok[:, [TX, TY]]
+        # the RSU tracks the ego too: drop the ego's own echo
+        own = ((np.abs(xy[:, 0]) < ctx.length_m / 2 + p.self_margin_m)
+               & (np.abs(xy[:, 1]) < ctx.width_m / 2 + p.self_margin_m))
+        seen = ctx.visible.position
+        if len(seen):
+            dup = np.hypot(*(xy[:, None] - seen[None]).transpose(2, 0, 1)).min(axis=1) < p.duplicate_m
+        else:
+            dup = np.zeros(len(tok), dtype=bool)
+        tok = tok[~own & ~dup]
+        if not len(tok):
+            return camera
+        v2x = constant_velocity(tok[:, [TX, TY]], tok[:, [TVX, TVY]], np.arctan2(tok[:, TSIN], tok[:, TCOS]),
+                                tok[:, TL], tok[:, TW], p.times, vulnerable=(tok[:, TPED] > 0.5) | (tok[:, TCYC] > 0.5))
+        return camera.concat(v2x)
+

@@ -1,0 +1,180 @@
+"""The privileged expert ego: the imitation teacher.
+
+It drives with the shared planner (:mod:`.idm`) and knows everything the simulator
+knows:
+
+- every road user, occluded or not (the ground-truth :class:`Snapshot`);
+- their intent: vehicles are predicted along their own routes at their current speed,
+  up to the stop point the world's rules gave them (a yield or a crosswalk); pedestrians
+  and cyclists along their walkways, up to the kerb unless they are about to dart out;
+- the world's rules for itself (``rule_hints``): ``EgoVehicle.stop_gap`` says where the
+  traffic rules would stop a background vehicle in its place (someone on or about to
+  step onto a crosswalk; a vehicle with right of way). Following it keeps the expert
+  consistent with the traffic's own right-of-way decisions, so nobody is surprised.
+
+:class:`Expert` is an ego policy (``plan(obs, ctx)`` with a privileged context) and, via
+:meth:`Expert.env_expert`, the ``expert=`` object of :class:`CoopDriveEnv`
+(``plan(world, i, snapshot)``) so the log collector can record its plans.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from coopdrive.geometry import rotate, wrap_angle
+from coopdrive.policies.idm import Decision, IdmParams, Obstacles, plan_along_path
+from coopdrive.policies.registry import register
+from coopdrive.sim.truth import ObjectClass, Snapshot
+from coopdrive.sim.vrus import Phase
+
+ROUTE_POINTS = 40  # [1] route points ahead handed to the planner
+ROUTE_SPACING_M = 2.5  # [m] between them (100 m ahead, as EgoContext.route)
+
+
+@dataclass(frozen=True)
+class ExpertParams(IdmParams):
+    """The shared planner's parameters plus what privileged knowledge the expert uses."""
+
+    rule_hints: bool = True  # stop where the world's rules would stop traffic (crosswalks, right of way)
+    intent: bool = True  # predict along true routes and walkways (False: constant velocity)
+
+
+@register("ego", "expert", ExpertParams)
+class Expert:
+    """Privileged route-following IDM with conflict-zone yielding on ground truth."""
+
+    privileged = True
+
+    def __init__(self, params: ExpertParams = ExpertParams()):
+        self.params = params
+        self.last: Decision | None = None  # the latest decision, for tests and debugging
+
+    def reset(self, rng: np.random.Generator) -> None:
+        self.last = None
+
+    def plan(self, obs, ctx) -> np.ndarray:
+        """(6, 2) float32 plan from a privileged :class:`EgoContext`."""
+        if ctx.world is None or ctx.snapshot is None:
+            raise ValueError("the expert needs a privileged context: env.ego_context(agent, privileged=True)")
+        return self.plan_world(ctx.world, ctx.index, ctx.snapshot)
+
+    def plan_world(self, world, i: int, snap: Snapshot) -> np.ndarray:
+        """(6, 2) float32 plan for ego ``i`` of ``world`` at ``snap``."""
+        row = snap.ego_rows[i]
+        xy, heading = snap.position[row], float(snap.heading[row])
+        route = world.route(i)
+        s0, _ = route.project(xy)
+        pts, _ = route.pose_at(np.clip(s0 + ROUTE_SPACING_M * np.arange(ROUTE_POINTS), 0.0, route.length))
+        ego_route = rotate(pts - xy, -heading)
+        obstacles = self.predict(world, snap, row, xy, heading)
+        ego = world.egos[i]
+        hint = float(getattr(ego, "stop_gap", np.inf)) if self.params.rule_hints else np.inf
+        if ego.lane_index[:2] in world.layout.junction_roads:
+            # inside the junction the rules' "stop here" (a slow vehicle past its stop point)
+            # would leave it standing in the crossing traffic's way: clear the junction instead
+            hint = np.inf
+        crosswalks = world.route_crosswalks(route)[:, 1:] - s0  # (C, 2) [m] ahead of the ego
+        junctions = np.array([(m.s_start, m.s_end) for m in route.maneuvers]).reshape(-1, 2) - s0
+        self.last = plan_along_path(ego_route, float(snap.speed[row]), world.scenario.world.speed_limit_mps,
+                                    float(snap.length[row]), float(snap.width[row]), obstacles, self.params, hint,
+                                    keep_clear=np.vstack([crosswalks, junctions]))
+        return self.last.plan
+
+    def env_expert(self) -> "EnvExpert":
+        """This expert with the environment's ``expert=`` interface."""
+        return EnvExpert(self)
+
+    # ------------------------------------------------------------------ predictions
+    def predict(self, world, snap: Snapshot, row: int, xy: np.ndarray, heading: float) -> Obstacles:
+        """Every other road user with its predicted boxes, in the ego frame."""
+        times = self.params.times
+        others = np.flatnonzero(np.arange(len(snap)) != row)
+        pos = snap.position[others]  # (K, 2) world
+        head = snap.heading[others]
+        future = pos[:, None] + snap.velocity[others][:, None] * times[None, :, None]  # (K, T, 2)
+        future_h = np.repeat(head[:, None], len(times), axis=1)
+        if self.params.intent:
+            self._along_routes(world, snap, others, times, future, future_h)
+            self._along_walkways(world, snap, others, times, future, future_h)
+        return Obstacles(
+            position=rotate(pos - xy, -heading), heading=wrap_angle(head - heading),
+            length=snap.length[others].astype(np.float64), width=snap.width[others].astype(np.float64),
+            future=rotate(future - xy, -heading), future_heading=wrap_angle(future_h - heading),
+            vulnerable=snap.classes[others] != ObjectClass.VEHICLE,
+        )
+
+    @staticmethod
+    def _along_routes(world, snap, others, times, future, future_h) -> None:
+        """Vehicles (traffic and other egos) along their routes at their current speed,
+        no farther than their rule stop point."""
+        by_uid = {int(v.uid): v for v in world.road.vehicles}
+        for k, r in enumerate(others):
+            if snap.classes[r] != ObjectClass.VEHICLE:
+                continue
+            v = by_uid.get(int(snap.ids[r]))
+            route = getattr(v, "itinerary", None)
+            if route is None or v.crashed:
+                continue
+            s_now = float(v.route_progress)
+            s = s_now + max(float(v.speed), 0.0) * times  # (T,)
+            gap = float(getattr(v, "stop_gap", np.inf))
+            if np.isfinite(gap) and not hasattr(v, "tracker"):  # traffic obeys its stop point
+                s = np.minimum(s, s_now + max(gap, 0.0))
+            pts, h = route.pose_at(np.minimum(s, route.length))
+            # the route's centreline is where the vehicle will be; keep its lateral offset now
+            off = snap.position[r] - route.pose_at(np.array([s_now]))[0][0]
+            fade = np.clip(1.0 - times / 2.0, 0.0, 1.0)[:, None]
+            future[k] = pts + off[None] * fade
+            future_h[k] = h
+
+    @staticmethod
+    def _along_walkways(world, snap, others, times, future, future_h) -> None:
+        """Pedestrians and cyclists along their walkway templates at their own pace, a
+        waiting one from the end of its wait: whether it will accept the gap in front of
+        the ego is its choice, so the expert assumes it will not wait for the ego."""
+        vr = world.vrus
+        n = len(vr)
+        if n == 0:
+            return
+        first = len(snap) - n  # VRUs are the snapshot's last rows, in population order
+        speed = vr.current_speed()  # (N,)
+        s_fut = vr.s[:, None] + np.maximum(speed, 0.0)[:, None] * times[None]  # (N, T)
+        walking_speed = np.where(vr.hurry & (vr.phase == Phase.CROSS), vr.speed * vr.config.hurry_factor, vr.speed)
+        waiting = vr.phase == Phase.WAIT
+        # a walker that will step out soon: assume it goes at its own pace once its wait is over
+        start = np.maximum(vr.wait_left, 0.0)[:, None]
+        s_fut = np.where(waiting[:, None], vr.s[:, None] + walking_speed[:, None] * np.maximum(times[None] - start, 0.0),
+                         s_fut)
+        s_fut = np.minimum(s_fut, vr.s_end[:, None])
+        xy, h = _template_pose(vr, s_fut)
+        index = {int(r): k for k, r in enumerate(others)}
+        for j in range(n):
+            k = index.get(first + j)
+            if k is not None and vr.phase[j] != Phase.STRUCK:  # struck VRUs stand where they are
+                future[k], future_h[k] = xy[j], h[j]
+
+
+def _template_pose(vr, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Positions (N, T, 2) and headings (N, T) of each VRU's template at arc lengths (N, T)."""
+    pts = vr.tpl_points[vr.tpl]  # (N, M, 2)
+    m = pts.shape[1]
+    u = np.clip(s / vr.tpl_len[vr.tpl][:, None], 0.0, 1.0) * (m - 1)  # (N, T)
+    k = np.minimum(u.astype(np.int64), m - 2)
+    f = (u - k)[..., None]
+    rows = np.arange(len(k))[:, None]
+    a, b = pts[rows, k], pts[rows, k + 1]  # (N, T, 2)
+    d = b - a
+    return a + f * d, np.arctan2(d[..., 1], d[..., 0])
+
+
+class EnvExpert:
+    """Adapter: ``CoopDriveEnv(expert=EnvExpert(Expert()))`` puts the expert's plan into
+    ``infos[ego]["expert_plan"]`` (the environment calls ``plan(world, i, snapshot)``)."""
+
+    def __init__(self, expert: Expert):
+        self.expert = expert
+
+    def plan(self, world, i: int, snapshot: Snapshot) -> np.ndarray:
+        return self.expert.plan_world(world, i, snapshot)

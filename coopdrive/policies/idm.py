@@ -1,0 +1,393 @@
+"""The route-following speed planner shared by every scripted ego (expert and baselines).
+
+One planner, different knowledge: the privileged expert feeds it the ground truth
+(occluded road users included, predicted along their true routes and walkways), the
+baselines feed it what their camera sees (and what V2X tells them), predicted at
+constant velocity. The comparison between them therefore measures knowledge, not
+planner quality.
+
+How a plan is made (every 0.5 s, in the ego frame, x forward, y left):
+
+1. the path is the route centreline ahead (:class:`Path`); the ego drives along it and
+   returns to it from a lateral offset within ``RETURN_S``;
+2. conflict zones: for every road user, the first place along the path where the
+   ego's (enlarged) box would meet that user's predicted boxes at any time of the
+   horizon gives a stop line in front of it;
+3. proposals, as in NAVSIM's PDM-Closed: IDM speed profiles toward a few target speeds
+   behind the leader in the ego's corridor, one IDM stop in front of each conflict
+   zone, and an emergency stop; an optional rule hint (a standing obstacle, e.g. the
+   expert's right-of-way stop point) applies to all of them;
+4. every proposal is rolled out over ``horizon_s`` and checked against the predicted
+   boxes at the same instants (time-space check, buffered by ``time_buffer_s``); the one
+   with the most progress among the collision-free wins, else the one whose first
+   conflict comes latest (the most braking on a tie);
+5. the first 3 s become the 6 step-wise displacements of the plan.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from coopdrive.config import check
+from coopdrive.geometry import box_corners, paired_boxes_overlap
+
+PLAN_STEPS = 6  # [1] waypoints per plan
+PLAN_DT_S = 0.5  # [s] between waypoints
+CHECK_DT_S = 0.25  # [s] resolution of the predictions and of the time-space check
+IDM_DT_S = 0.05  # [s] integration step of the IDM rollouts
+RETURN_S = 2.0  # [s] time to come back to the centreline from a lateral offset
+LEADER_RANGE_M = 60.0  # [m] road users farther along the path are not leaders
+ZONE_SEARCH_M = 60.0  # [m] conflict zones are searched this far along the path
+ZONE_STEP_M = 1.0  # [m] spacing of the path samples of that search
+STOP_JAM_M = 1.0  # [m] IDM jam distance in front of a stop line (front bumper to line)
+FOLLOWER_DEG = 60.0  # [deg] users behind the ego heading within this of its heading follow it
+MAX_ZONES = 4  # [1] stop proposals for the nearest conflict zones only
+CLEARING_MPS = 3.0  # [m/s] a rollout ending slower than this on a keep-clear interval blocks it
+MOVED_M = 0.3  # [m] a rollout this far from where the ego stands has moved (its conflicts are its own)
+
+
+@dataclass(frozen=True)
+class IdmParams:
+    """Speed control and safety margins of the shared planner (SI units)."""
+
+    cruise_fraction: float = 1.0  # [1] cruise speed as a share of the speed limit
+    time_gap_s: float = 1.5  # [s] IDM desired time gap to a leader
+    jam_m: float = 2.5  # [m] IDM jam distance, bumper to bumper
+    accel: float = 2.0  # [m/s^2] IDM maximum acceleration
+    comfort_decel: float = 3.0  # [m/s^2] IDM comfortable deceleration
+    max_decel: float = 6.0  # [m/s^2] the hardest braking any proposal uses
+    horizon_s: float = 5.0  # [s] length of the rollouts checked for conflicts
+    margin_lon_m: float = 1.0  # [m] added in front of the ego's box in the checks
+    margin_lat_m: float = 0.4  # [m] added on each side of the ego's box in the checks
+    time_buffer_s: float = 0.5  # [s] the ego at t conflicts with predicted boxes from t - this to t + this
+    vru_pad_m: float = 0.75  # [m] extra room around pedestrians and cyclists
+    corridor_m: float = 1.6  # [m] half-width of the corridor in which a road user is a leader
+    speed_fractions: tuple[float, ...] = (1.0, 0.6, 0.3)  # [1] target speeds of the free proposals
+
+    def __post_init__(self) -> None:
+        check(0.0 < self.cruise_fraction <= 1.5, "cruise_fraction", self.cruise_fraction, "0 < f <= 1.5")
+        for name in ("time_gap_s", "jam_m", "margin_lon_m", "margin_lat_m", "time_buffer_s", "vru_pad_m"):
+            check(getattr(self, name) >= 0, name, getattr(self, name), ">= 0")
+        for name in ("accel", "comfort_decel", "max_decel", "corridor_m"):
+            check(getattr(self, name) > 0, name, getattr(self, name), "> 0")
+        check(self.max_decel >= self.comfort_decel, "max_decel", self.max_decel, ">= comfort_decel")
+        check(PLAN_STEPS * PLAN_DT_S <= self.horizon_s <= 10.0, "horizon_s", self.horizon_s, "3..10 s")
+        check(len(self.speed_fractions) >= 1 and all(0 < f <= 1 for f in self.speed_fractions),
+              "speed_fractions", self.speed_fractions, "one or more values in (0, 1]")
+
+    @property
+    def times(self) -> np.ndarray:
+        """(T,) [s] instants of the predictions and checks, CHECK_DT_S .. horizon_s."""
+        return CHECK_DT_S * np.arange(1, int(round(self.horizon_s / CHECK_DT_S)) + 1)
+
+
+@dataclass(frozen=True)
+class Obstacles:
+    """Other road users in the ego frame now (K rows) and their predicted boxes."""
+
+    position: np.ndarray  # (K, 2) [m] box centres now
+    heading: np.ndarray  # (K,) [rad] relative to the ego's heading
+    length: np.ndarray  # (K,) [m]
+    width: np.ndarray  # (K,) [m]
+    future: np.ndarray  # (K, T, 2) [m] predicted centres at IdmParams.times
+    future_heading: np.ndarray  # (K, T) [rad] predicted headings
+    vulnerable: np.ndarray | None = None  # (K,) bool pedestrians and cyclists (None: by size)
+
+    def __post_init__(self) -> None:
+        if self.vulnerable is None:  # no class known: small footprints are people
+            object.__setattr__(self, "vulnerable", (np.asarray(self.length) < 2.5) & (np.asarray(self.width) < 1.2))
+
+    def __len__(self) -> int:
+        return int(self.position.shape[0])
+
+    @staticmethod
+    def empty(steps: int) -> "Obstacles":
+        z = np.zeros(0)
+        return Obstacles(np.zeros((0, 2)), z, z, z, np.zeros((0, steps, 2)), np.zeros((0, steps)), np.zeros(0, bool))
+
+    def concat(self, other: "Obstacles") -> "Obstacles":
+        fields = ("position", "heading", "length", "width", "future", "future_heading", "vulnerable")
+        return Obstacles(*(np.concatenate([getattr(self, f), getattr(other, f)]) for f in fields))
+
+    def select(self, keep: np.ndarray) -> "Obstacles":
+        return Obstacles(self.position[keep], self.heading[keep], self.length[keep], self.width[keep],
+                         self.future[keep], self.future_heading[keep], self.vulnerable[keep])
+
+
+def constant_velocity(position: np.ndarray, velocity: np.ndarray, heading: np.ndarray, length: np.ndarray,
+                      width: np.ndarray, times: np.ndarray, vulnerable: np.ndarray | None = None) -> Obstacles:
+    """Obstacles predicted at constant velocity (what an ego without intent knowledge can do)."""
+    position = np.asarray(position, dtype=np.float64).reshape(-1, 2)
+    velocity = np.asarray(velocity, dtype=np.float64).reshape(-1, 2)
+    heading = np.asarray(heading, dtype=np.float64).reshape(-1)
+    future = position[:, None] + velocity[:, None] * times[None, :, None]  # (K, T, 2)
+    return Obstacles(position, heading, np.asarray(length, float).reshape(-1), np.asarray(width, float).reshape(-1),
+                     future, np.repeat(heading[:, None], len(times), axis=1),
+                     None if vulnerable is None else np.asarray(vulnerable, dtype=bool).reshape(-1))
+
+
+class Path:
+    """The route centreline ahead as a polyline in the ego frame, extended straight
+    past its last point (the episode ends a little before the route does)."""
+
+    def __init__(self, points: np.ndarray):
+        p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        keep = np.concatenate([[True], np.hypot(*np.diff(p, axis=0).T) > 1e-6])
+        p = p[keep]
+        if len(p) < 2:  # a route with nothing left: straight ahead
+            p = np.array([p[0], p[0] + [1.0, 0.0]])
+        self.points = p
+        self.s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))])  # (P,) [m]
+        d = np.diff(p, axis=0)
+        self.seg_heading = np.arctan2(d[:, 1], d[:, 0])  # (P-1,) [rad]
+
+    def pose_at(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Positions (..., 2) [m] and headings (...) [rad] at arc lengths ``s`` [m]."""
+        s = np.asarray(s, dtype=np.float64)
+        k = np.clip(np.searchsorted(self.s, s, side="right") - 1, 0, len(self.seg_heading) - 1)
+        h = self.seg_heading[k]
+        along = s - self.s[k]
+        xy = self.points[k] + along[..., None] * np.stack([np.cos(h), np.sin(h)], axis=-1)
+        return xy, h
+
+    def project(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Arc length (K,) [m] and left-positive lateral offset (K,) [m] of points (K, 2)."""
+        xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+        a, b = self.points[:-1], self.points[1:]  # (S, 2)
+        ab = b - a
+        L2 = np.maximum((ab ** 2).sum(-1), 1e-12)
+        u = np.clip(((xy[:, None] - a[None]) * ab[None]).sum(-1) / L2[None], 0.0, 1.0)  # (K, S)
+        foot = a[None] + u[..., None] * ab[None]
+        d = np.hypot(*(xy[:, None] - foot).transpose(2, 0, 1))
+        j = np.argmin(d, axis=1)
+        rows = np.arange(len(xy))
+        s = self.s[j] + u[rows, j] * np.sqrt(L2[j])
+        cross = ab[j, 0] * (xy[:, 1] - a[j, 1]) - ab[j, 1] * (xy[:, 0] - a[j, 0])
+        return s, np.sign(cross) * d[rows, j]
+
+
+def _ego_boxes(path: Path, s: np.ndarray, length: float, width: float, p: IdmParams) -> np.ndarray:
+    """(..., 4, 2) the ego's enlarged boxes with its centre at path arc lengths ``s``."""
+    # the margin goes in front only: what crosses behind the rear bumper is not in the way
+    xy, h = path.pose_at(np.asarray(s, dtype=np.float64) + 0.5 * p.margin_lon_m)
+    flat = box_corners(xy.reshape(-1, 2), h.reshape(-1), np.full(h.size, length + p.margin_lon_m),
+                       np.full(h.size, width + 2 * p.margin_lat_m))
+    return flat.reshape(*np.shape(s), 4, 2)
+
+
+def _obstacle_boxes(ob: Obstacles, p: IdmParams) -> np.ndarray:
+    """(K, T, 4, 2) predicted boxes; pedestrians and cyclists get ``vru_pad_m`` more room
+    all round (they change course and pace). Timing slack is the time-space check's
+    (``time_buffer_s``), along the predicted paths, so curves stay curves."""
+    k, t = ob.future.shape[:2]
+    if k == 0:
+        return np.zeros((0, t, 4, 2))
+    pad = np.where(ob.vulnerable, p.vru_pad_m, 0.0)[:, None]  # (K, 1)
+    length = np.broadcast_to(ob.length[:, None] + 2 * pad, (k, t))
+    width = np.broadcast_to(ob.width[:, None] + 2 * pad, (k, t))
+    corners = box_corners(ob.future.reshape(-1, 2), ob.future_heading.reshape(-1), length.reshape(-1),
+                          width.reshape(-1))
+    return corners.reshape(k, t, 4, 2)
+
+
+def _relevant(ob: Obstacles, length: float, width: float) -> np.ndarray:
+    """(K,) bool: users that are not followers (behind the ego, heading its way)."""
+    behind = ob.position[:, 0] < -0.5 * length
+    same_way = np.abs(np.angle(np.exp(1j * ob.heading))) < np.deg2rad(FOLLOWER_DEG)
+    beside = np.abs(ob.position[:, 1]) < width + 1.5
+    return ~(behind & same_way & beside) | ob.vulnerable
+
+
+def _leader(path: Path, ob: Obstacles, length: float, p: IdmParams) -> tuple[float, float]:
+    """Bumper-to-bumper gap [m] and along-path speed [m/s] of the nearest road user in the
+    corridor ahead; (inf, 0) if none."""
+    if not len(ob):
+        return np.inf, 0.0
+    s, lat = path.project(ob.position)
+    _, h = path.pose_at(s)
+    dh = ob.heading - h
+    half = 0.5 * (ob.width * np.abs(np.cos(dh)) + ob.length * np.abs(np.sin(dh)))
+    along_len = 0.5 * (ob.length * np.abs(np.cos(dh)) + ob.width * np.abs(np.sin(dh)))
+    inside = (s > 0.0) & (s < LEADER_RANGE_M) & (np.abs(lat) < p.corridor_m + half)
+    if not inside.any():
+        return np.inf, 0.0
+    gap = s - 0.5 * length - along_len
+    k = int(np.flatnonzero(inside)[np.argmin(gap[inside])])
+    v = (ob.future[k, 0] - ob.position[k]) / CHECK_DT_S
+    v_along = float(max(v @ np.array([np.cos(h[k]), np.sin(h[k])]), 0.0))
+    return float(max(gap[k], 0.0)), v_along
+
+
+def _conflict_zones(path: Path, boxes: np.ndarray, length: float, width: float, p: IdmParams) -> np.ndarray:
+    """(K,) path arc length [m] of the ego centre's first sample whose box meets each
+    user's predicted boxes at some time (inf: never within ZONE_SEARCH_M)."""
+    k = boxes.shape[0]
+    out = np.full(k, np.inf)
+    if k == 0:
+        return out
+    s = np.arange(0.0, ZONE_SEARCH_M, ZONE_STEP_M)  # (S,)
+    ego = _ego_boxes(path, s, length, width, p)  # (S, 4, 2)
+    ego_c = ego.mean(axis=1)  # (S, 2)
+    obs_c = boxes.mean(axis=2)  # (K, T, 2)
+    reach = 0.5 * np.hypot(*(ego[0, 0] - ego[0, 2])) + 0.5 * np.hypot(*(boxes[..., 0, :] - boxes[..., 2, :]).T).T
+    d = np.hypot(*(ego_c[:, None, None] - obs_c[None]).transpose(3, 0, 1, 2))  # (S, K, T)
+    si, ki, ti = np.nonzero(d <= reach[None])
+    if not len(si):
+        return out
+    hit = paired_boxes_overlap(ego[si], boxes[ki, ti])
+    np.minimum.at(out, ki[hit], s[si[hit]])
+    return out
+
+
+def _rollout(v0: float, target: float, gap: float, v_lead: float, stop_gap: float, p: IdmParams,
+             t_end: float, jam: float) -> tuple[np.ndarray, np.ndarray]:
+    """Arc length [m] and speed [m/s] at every CHECK_DT_S up to ``t_end`` of an IDM driver
+    toward ``target`` behind a leader (gap, v_lead) and a standing obstacle ``stop_gap``
+    metres ahead of the front bumper."""
+    n_sub = int(round(CHECK_DT_S / IDM_DT_S))
+    steps = int(round(t_end / CHECK_DT_S))
+    s, v = 0.0, max(v0, 0.0)
+    out_s, out_v = np.zeros(steps), np.zeros(steps)
+    b = np.sqrt(p.accel * p.comfort_decel)
+    for k in range(steps):
+        for _ in range(n_sub):
+            a = p.accel * (1.0 - (v / max(target, 0.1)) ** 4) if target > 0 else -p.comfort_decel
+            for g, vl, j in ((gap - s + v_lead * k * CHECK_DT_S, v_lead, jam), (stop_gap - s, 0.0, STOP_JAM_M)):
+                if np.isfinite(g):
+                    s_star = j + v * p.time_gap_s + v * (v - vl) / (2 * b)
+                    a -= p.accel * (max(s_star, 0.0) / max(g, 0.1)) ** 2
+            a = float(np.clip(a, -p.max_decel, p.accel))
+            ds = max(v * IDM_DT_S + 0.5 * a * IDM_DT_S ** 2, 0.0)
+            v = max(v + a * IDM_DT_S, 0.0)
+            s += ds
+        out_s[k], out_v[k] = s, v
+    return out_s, out_v
+
+
+def _brake(v0: float, p: IdmParams, t_end: float) -> np.ndarray:
+    t = CHECK_DT_S * np.arange(1, int(round(t_end / CHECK_DT_S)) + 1)
+    t_stop = v0 / p.max_decel
+    tt = np.minimum(t, t_stop)
+    return v0 * tt - 0.5 * p.max_decel * tt ** 2
+
+
+@dataclass(frozen=True)
+class Decision:
+    """What the planner chose (for tests and debugging)."""
+
+    plan: np.ndarray  # (6, 2) float32 step-wise displacements [m], ego frame
+    s: np.ndarray  # (T,) [m] chosen arc lengths at IdmParams.times
+    name: str  # "cruise@1" (target speed share), "stop@12.0" (stop line [m]) or "brake"
+    safe: bool  # the chosen rollout had no predicted conflict
+    zones: np.ndarray  # (K,) [m] conflict zone per obstacle (inf = none)
+
+
+def plan_along_path(route: np.ndarray, speed_mps: float, speed_limit_mps: float, length_m: float, width_m: float,
+                    obstacles: Obstacles, params: IdmParams, stop_gap_m: float = np.inf,
+                    keep_clear: np.ndarray | None = None) -> Decision:
+    """The plan for an ego at the origin of its frame; ``route`` (P, 2) [m] is the route
+    centreline ahead in that frame, ``stop_gap_m`` an optional standing obstacle [m]
+    ahead of the front bumper that every proposal respects (a rule hint), ``keep_clear``
+    (C, 2) [m] intervals of route arc length from the ego's projection where it must not
+    stop (crosswalks): a stop line inside one moves back before it (once the ego is too
+    close for that, it stays: stopping short of a conflict comes first)."""
+    p = params
+    times = p.times
+    path = Path(route)
+    s0, _ = path.project(np.zeros((1, 2)))
+    s0 = float(max(s0[0], 0.0))
+    path_here = Path(np.vstack([path.pose_at(np.array([s0]))[0], path.points[path.s > s0 + 1e-6]]))
+    ob = obstacles.select(_relevant(obstacles, length_m, width_m))
+    boxes = _obstacle_boxes(ob, p)  # (K, T, 4, 2)
+    zones = _conflict_zones(path_here, boxes, length_m, width_m, p)
+    gap, v_lead = _leader(path_here, ob, length_m, p)
+    v_max = p.cruise_fraction * speed_limit_mps
+    if np.isfinite(stop_gap_m):  # a rule stop point on a crosswalk: stop before the crosswalk instead
+        stop_gap_m = _clear_of(stop_gap_m - STOP_JAM_M, keep_clear, length_m, speed_mps, p) + STOP_JAM_M
+    proposals: list[tuple[str, np.ndarray]] = []
+    for f in p.speed_fractions:
+        proposals.append((f"cruise@{f:g}", _rollout(speed_mps, f * v_max, gap, v_lead, stop_gap_m, p,
+                                                     p.horizon_s, p.jam_m)[0]))
+    order = np.argsort(zones)[:MAX_ZONES]
+    for k in order[np.isfinite(zones[order])]:
+        line = _clear_of(float(zones[k]) - ZONE_STEP_M, keep_clear, length_m, speed_mps, p)  # last clear sample
+        g = min(stop_gap_m, max(line, 0.0) + STOP_JAM_M)
+        proposals.append((f"stop@{line:.1f}", _rollout(speed_mps, v_max, gap, v_lead, g, p, p.horizon_s, p.jam_m)[0]))
+    if keep_clear is not None:  # wait in front of each keep-clear interval ahead that can still be kept clear
+        for a, _ in np.asarray(keep_clear, dtype=np.float64).reshape(-1, 2):
+            line = a - 0.5 * length_m - p.margin_lon_m
+            if line >= speed_mps * speed_mps / (2 * p.max_decel):
+                g = min(stop_gap_m, line + STOP_JAM_M)
+                proposals.append((f"stop@{line:.1f}", _rollout(speed_mps, v_max, gap, v_lead, g, p, p.horizon_s,
+                                                               p.jam_m)[0]))
+    proposals.append(("brake", _brake(speed_mps, p, p.horizon_s)))
+    best, best_key = None, None
+    for name, s in proposals:
+        first = _first_conflict(path_here, s, boxes, length_m, width_m, p, ob.vulnerable)
+        safe = not np.isfinite(first) or first > times[-1]
+        clear = not _blocks(s, keep_clear, length_m)
+        key = (1, clear, s[-1]) if safe else (0, first, -s[-1])
+        if best_key is None or key > best_key:
+            best, best_key = (name, s, safe), key
+    name, s, safe = best
+    plan_t = PLAN_DT_S * np.arange(1, PLAN_STEPS + 1)
+    s_plan = np.interp(plan_t, np.concatenate([[0.0], times]), np.concatenate([[0.0], s]))
+    pts, _ = path_here.pose_at(s_plan)
+    offset = -path_here.points[0]  # the ego's offset from the centreline now
+    pts = pts + offset[None] * np.clip(1.0 - plan_t / RETURN_S, 0.0, 1.0)[:, None]
+    disp = np.diff(np.vstack([[0.0, 0.0], pts]), axis=0)
+    return Decision(disp.astype(np.float32), s, name, bool(safe), zones)
+
+
+def _blocks(s: np.ndarray, keep_clear: np.ndarray | None, length: float) -> bool:
+    """Does a rollout end with its box on a keep-clear interval (a crosswalk, the
+    junction) slower than ``CLEARING_MPS``? Then it is about to stand there, in the way
+    of crossing traffic and people: enter only what you can clear ("don't block the box")."""
+    if keep_clear is None or len(s) < 2:
+        return False
+    kc = np.asarray(keep_clear, dtype=np.float64).reshape(-1, 2)
+    on_end = (s[-1] + 0.5 * length > kc[:, 0]) & (s[-1] - 0.5 * length < kc[:, 1])
+    return bool(on_end.any() and (s[-1] - s[-2]) / CHECK_DT_S < CLEARING_MPS)
+
+
+def _clear_of(line: float, keep_clear: np.ndarray | None, length: float, speed: float, p: IdmParams) -> float:
+    """A stop line (ego centre, path arc length [m]) moved back so that the ego's box does
+    not stand on a keep-clear interval, where the ego can still stop before it."""
+    if keep_clear is None:
+        return line
+    reach = speed * speed / (2 * p.max_decel)  # [m] shortest stop
+    for a, b in sorted(np.asarray(keep_clear, dtype=np.float64).reshape(-1, 2).tolist(), reverse=True):
+        lo, hi = a - 0.5 * length - p.margin_lon_m, b + 0.5 * length
+        if lo < line < hi and lo >= reach:
+            line = lo
+    return line
+
+
+def _first_conflict(path: Path, s: np.ndarray, boxes: np.ndarray, length: float, width: float, p: IdmParams,
+                    ob_vulnerable: np.ndarray | None = None) -> float:
+    """[s] first check instant at which the ego's rollout box meets a predicted box within
+    ``time_buffer_s`` of it (a late or early arrival is still a conflict); inf: none."""
+    if boxes.shape[0] == 0:
+        return np.inf
+    ego = _ego_boxes(path, s, length, width, p)  # (T, 4, 2)
+    n_t = len(s)
+    lag = int(round(p.time_buffer_s / CHECK_DT_S))
+    reach = 0.5 * np.hypot(*(ego[0, 0] - ego[0, 2])) + 0.5 * np.hypot(*(boxes[..., 0, :] - boxes[..., 2, :]).T).T
+    centres = boxes.mean(axis=2)  # (K, T, 2)
+    d = np.hypot(*(ego.mean(axis=1)[None, :, None] - centres[:, None]).transpose(3, 0, 1, 2))  # (K, Te, To)
+    ti_grid, tj_grid = np.meshgrid(np.arange(n_t), np.arange(n_t), indexing="ij")
+    near_t = np.abs(ti_grid - tj_grid) <= lag  # (Te, To)
+    ki, ti, tj = np.nonzero((d <= reach[:, None, :]) & near_t[None])
+    if not len(ki):
+        return np.inf
+    hit = paired_boxes_overlap(ego[ti], boxes[ki, tj])
+    # a vehicle that would run into the ego where it stands now is the other's business (the
+    # traffic's rules never drive into a standing vehicle, NAVSIM's stopped-ego rule);
+    # pedestrians and cyclists do not look out for it, so they always count
+    if ob_vulnerable is not None:
+        hit &= (s[ti] > MOVED_M) | ob_vulnerable[ki]
+    if not hit.any():
+        return np.inf
+    return float(p.times[ti[hit].min()])

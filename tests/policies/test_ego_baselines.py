@@ -1,0 +1,106 @@
+"""The non-privileged baselines: constant velocity, camera-only IDM, camera + V2X IDM."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from coopdrive.config import ConfigError
+from coopdrive.environment.context import VisibleObjects
+from coopdrive.policies.ego import ConstantVelocity, IdmCamera, IdmV2x, V2xParams
+from coopdrive.policies.idm import IdmParams, Obstacles, constant_velocity, plan_along_path
+from coopdrive.policies.registry import make_agent
+
+ROUTE = np.stack([np.arange(40) * 2.5, np.zeros(40)], axis=-1)  # straight ahead, 100 m
+
+
+def _nothing_visible() -> VisibleObjects:
+    z = np.zeros(0)
+    return VisibleObjects(ids=np.zeros(0, np.int64), classes=np.zeros(0, np.int8), position=np.zeros((0, 2)),
+                          velocity=np.zeros((0, 2)), heading=z, length=z, width=z)
+
+
+def _ctx(speed: float = 8.0, visible: VisibleObjects | None = None):
+    return SimpleNamespace(route=ROUTE, route_end_m=97.5, speed_mps=speed, speed_limit_mps=10.0, length_m=5.0,
+                           width_m=2.0, visible=visible or _nothing_visible(), world=None, index=-1, snapshot=None)
+
+
+def _obs(tokens: list[list[float]] = ()):
+    v2x = np.zeros((16, 13), np.float32)
+    mask = np.zeros(16, np.int8)
+    for k, t in enumerate(tokens):
+        v2x[k], mask[k] = t, 1
+    return {"v2x": v2x, "v2x_mask": mask}
+
+
+def _token(x, y, vx, vy, cls=10, length=4.5, width=1.8):
+    t = [x, y, 0.0, length, width, 1.5, 0.0, 1.0, vx, vy, 0.0, 0.0, 0.0]
+    t[cls] = 1.0
+    return t
+
+
+def test_constant_velocity_extrapolates_exactly():
+    plan = ConstantVelocity().plan(None, _ctx(speed=7.3))
+    assert plan.shape == (6, 2) and plan.dtype == np.float32
+    waypoints = np.cumsum(plan, axis=0)
+    np.testing.assert_allclose(waypoints[:, 0], 7.3 * 0.5 * np.arange(1, 7), rtol=1e-6)
+    assert np.all(waypoints[:, 1] == 0.0)
+
+
+def test_idm_cruises_on_an_empty_road_and_stays_in_the_action_space():
+    policy = IdmCamera()
+    plan = policy.plan(_obs(), _ctx(speed=8.0))
+    assert policy.last.name == "cruise@1" and policy.last.safe
+    steps = plan[:, 0]
+    assert np.all(np.diff(steps) >= -1e-6) and steps[-1] <= 10.0 * 0.5 + 1e-6  # speeds up toward the limit
+    assert np.allclose(plan[:, 1], 0.0, atol=1e-6)
+
+
+def test_idm_stops_behind_a_standing_car_in_its_lane():
+    ob = constant_velocity([[20.0, 0.0]], [[0.0, 0.0]], [0.0], [4.5], [1.8], IdmParams().times)
+    d = plan_along_path(ROUTE, 8.0, 10.0, 5.0, 2.0, ob, IdmParams())
+    reach = np.cumsum(d.plan[:, 0])[-1]
+    assert d.safe and reach < 20.0 - 2.5 - 2.25  # stays behind the car's rear bumper
+    assert d.plan[-1, 0] < d.plan[0, 0]  # braking
+
+
+def test_idm_yields_to_a_crossing_car_it_knows_about():
+    # a car 30 m ahead crossing from the right at 10 m/s: it meets the ego's path in ~2.5 s
+    ob = constant_velocity([[30.0, -25.0]], [[0.0, 10.0]], [np.pi / 2], [4.5], [1.8], IdmParams().times)
+    free = plan_along_path(ROUTE, 10.0, 10.0, 5.0, 2.0, Obstacles.empty(len(IdmParams().times)), IdmParams())
+    yielding = plan_along_path(ROUTE, 10.0, 10.0, 5.0, 2.0, ob, IdmParams())
+    assert np.isfinite(yielding.zones).any()
+    assert yielding.plan[:, 0].sum() < free.plan[:, 0].sum() - 3.0
+
+
+def test_v2x_idm_yields_to_a_car_only_v2x_reports_and_camera_idm_does_not():
+    crossing = _token(30.0, -25.0, 0.0, 10.0)
+    camera, v2x = IdmCamera(), IdmV2x()
+    plan_camera = camera.plan(_obs([crossing]), _ctx(speed=10.0))
+    plan_v2x = v2x.plan(_obs([crossing]), _ctx(speed=10.0))
+    assert camera.last.name == "cruise@1"
+    assert plan_v2x[:, 0].sum() < plan_camera[:, 0].sum() - 3.0
+
+
+def test_v2x_idm_drops_its_own_echo_and_camera_duplicates():
+    vis = VisibleObjects(ids=np.array([7]), classes=np.zeros(1, np.int8), position=np.array([[40.0, 3.5]]),
+                         velocity=np.zeros((1, 2)), heading=np.zeros(1), length=np.array([4.5]),
+                         width=np.array([1.8]))
+    tokens = [_token(0.3, 0.1, 8.0, 0.0), _token(40.8, 3.2, 0.0, 0.0), _token(60.0, -20.0, 0.0, 0.0, cls=11)]
+    ob = IdmV2x().obstacles(_obs(tokens), _ctx(visible=vis))
+    assert len(ob) == 2  # the camera's car + the pedestrian; the ego's echo and the duplicate are gone
+    assert ob.vulnerable.tolist() == [False, True]
+
+
+def test_presets_build_the_registered_policies_and_reject_unknown_params():
+    assert isinstance(make_agent("constant-velocity", role="ego"), ConstantVelocity)
+    assert type(make_agent("idm-camera", role="ego")) is IdmCamera
+    v2x = make_agent("idm-v2x", role="ego", overrides=["params.duplicate_m=3.0"])
+    assert isinstance(v2x, IdmV2x) and v2x.params.duplicate_m == 3.0
+    assert make_agent("expert", role="ego").privileged and not v2x.privileged
+    with pytest.raises(ConfigError, match="speed_fraction"):
+        make_agent("idm-camera", role="ego", overrides=["params.speed_fraction=2"])
+    with pytest.raises(ConfigError, match="duplicate_m"):
+        V2xParams(duplicate_m=-1.0)

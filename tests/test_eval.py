@@ -1,0 +1,81 @@
+"""The closed-loop runner: summaries agree with their records, intervals are right,
+runs are reproducible, and the CLI's --json last line parses."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import imageio.v2 as imageio
+import numpy as np
+import pytest
+
+from coopdrive import eval_cli
+from coopdrive.eval import evaluate, t_interval, wilson
+
+
+@pytest.fixture(scope="module")
+def two_episodes():
+    return evaluate("intersection-occluded", "idm-camera", "all", episodes=2, seed=5, max_steps=6, progress=False)
+
+
+def test_summary_is_consistent_with_the_episode_records(two_episodes):
+    s = two_episodes
+    recs = s["records"]
+    assert [r["seed"] for r in recs] == [5, 6] == s["seeds"]["list"]
+    assert s["episodes"] == 2
+    for key in ("collision", "at_fault", "off_road", "arrived"):
+        assert s[key]["count"] == sum(r[key] for r in recs)
+        assert s[key]["low"] <= s[key]["rate"] <= s[key]["high"]
+    for key in ("route_completion", "progress_m", "jerk", "min_ttc_s"):
+        assert s[key]["mean"] == pytest.approx(np.mean([r[key] for r in recs]))
+    for r in recs:
+        assert 0.0 <= r["route_completion"] <= 1.0
+        assert r["time_s"] == pytest.approx(0.5 * r["steps"])
+        assert r["bytes_per_s"]["rsu_0"] > 0  # 'all' sends
+    assert s["bytes_per_s"]["rsu_0"]["mean"] == pytest.approx(np.mean([r["bytes_per_s"]["rsu_0"] for r in recs]))
+    assert "interval" in s["conventions"] and "route_completion" in s["conventions"]
+
+
+def test_same_seed_same_records(two_episodes):
+    again = evaluate("intersection-occluded", "idm-camera", "all", episodes=1, seed=5, max_steps=6, progress=False)
+    assert again["records"][0] == two_episodes["records"][0]
+
+
+def test_wilson_and_t_intervals():
+    lo, hi = wilson(0, 10)
+    assert lo == 0.0 and hi == pytest.approx(0.2775, abs=1e-3)
+    lo, hi = wilson(5, 10)
+    assert (lo, hi) == (pytest.approx(0.2366, abs=1e-3), pytest.approx(0.7634, abs=1e-3))
+    m, lo, hi = t_interval([1.0, 2.0, 3.0])
+    assert m == 2.0 and hi - m == pytest.approx(4.303 * 1.0 / np.sqrt(3), rel=1e-3)
+
+
+def _cli(argv):
+    parser = argparse.ArgumentParser(prog="coopdrive")
+    eval_cli.add_commands(parser.add_subparsers())
+    args = parser.parse_args(argv)
+    return args.func(args)
+
+
+def test_cli_json_last_line_parses_and_gif_is_written(tmp_path, capsys):
+    gif = tmp_path / "ep.gif"
+    code = _cli(["eval", "--scenario", "midblock-crossing", "--ego", "constant-velocity,idm-v2x", "--rsu", "none",
+                 "--episodes", "1", "--max-steps", "3", "--seed", "2", "--no-progress", "--render", str(gif), "--json"])
+    out = capsys.readouterr().out.strip().splitlines()
+    assert code == 0
+    doc = json.loads(out[-1])
+    assert [(r["ego"], r["rsu"]) for r in doc["rows"]] == [("constant-velocity", "none"), ("idm-v2x", "none")]
+    assert any(line.startswith("constant-velocity") for line in out)  # the table
+    frames = imageio.mimread(gif)
+    assert len(frames) == 4  # reset + 3 steps
+    assert frames[0].shape[0] > frames[0].shape[1]  # top-down view with the camera strip below
+
+
+def test_cli_help_and_bad_preset(capsys):
+    with pytest.raises(SystemExit) as e:
+        _cli(["eval", "--help"])
+    assert e.value.code == 0
+    assert "--render" in capsys.readouterr().out
+    with pytest.raises(Exception, match="no agents preset"):
+        _cli(["eval", "--ego", "no-such-ego", "--episodes", "1", "--no-progress"])
