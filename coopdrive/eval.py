@@ -29,11 +29,10 @@ from typing import Callable, Sequence
 import numpy as np
 from scipy import stats
 
-import coopdrive.policies.ego  # noqa: F401  (registers the ego policies)
 from coopdrive.config import preset_names
+from coopdrive.environment.episodes import PolicyTeam
 from coopdrive.environment.parallel import CoopDriveEnv
-from coopdrive.policies.registry import make_agent
-from coopdrive.rewards import TTC_HORIZON_S, time_to_collision
+from coopdrive.rewards import TTC_HORIZON_S
 from coopdrive.sim.config import STEP_DT_S
 from coopdrive.sim.ego import ARRIVED_MARGIN_M
 
@@ -96,9 +95,7 @@ def summarize(records: list[dict], rsu_names: Sequence[str]) -> dict:
 
 
 def _terms(info: dict) -> dict:
-    """The reward terms of an ego's info (nested ``terms`` or flat ``term_*`` keys)."""
-    if "terms" in info:
-        return info["terms"]
+    """The reward terms of an ego's info (its ``term_*`` keys), by term name."""
     return {k[len("term_"):]: v for k, v in info.items() if k.startswith("term_")}
 
 
@@ -168,31 +165,22 @@ def write_gif(path: str, frames: list[np.ndarray]) -> None:
     imageio.mimsave(path, frames, duration=STEP_DT_S * 1000, loop=0)
 
 
-def run_episode(env: CoopDriveEnv, egos: dict, rsus: dict, seed: int,
-                on_step: Callable[[CoopDriveEnv, dict], None] | None = None, max_steps: int | None = None) -> dict:
-    """One closed-loop episode; its record (flags, metrics, bytes, per-ego records)."""
-    obs, infos = env.reset(seed=seed)
-    for k, (name, policy) in enumerate({**egos, **rsus}.items()):
-        policy.reset(np.random.default_rng([seed, k]))
+def run_episode(team: PolicyTeam, seed: int, on_step: Callable[[CoopDriveEnv, dict], None] | None = None,
+                max_steps: int | None = None) -> dict:
+    """One closed-loop episode of ``team``'s env; its record (flags, metrics, bytes, per-ego records)."""
+    env = team.env
+    obs, infos = team.reset(seed)
     tally = {a: _EgoTally(infos[a]["progress_m"], infos[a]["route_length_m"]) for a in env.ego_names}
     sent = dict.fromkeys(env.rsu_names, 0)
     steps = 0
     if on_step is not None:
         on_step(env, obs)
     while env.agents and (max_steps is None or steps < max_steps):
-        actions = {}
-        for a in env.agents:
-            if a in egos:
-                ctx = env.ego_context(a, privileged=egos[a].privileged)
-                actions[a] = egos[a].plan(obs[a], ctx)
-            else:
-                actions[a] = rsus[a](obs[a])
-        obs, _, _, _, infos = env.step(actions)
+        obs, _, _, _, infos = env.step(team.actions(obs))
         steps += 1
         for a, info in infos.items():
             if a in tally:
-                row = env.snapshot.ego_rows[env.ego_names.index(a)]
-                tally[a].update(info, time_to_collision(env.snapshot, row))
+                tally[a].update(info, info["ttc_s"])
             elif a in sent:
                 sent[a] += int(info["bytes_sent"])
         if on_step is not None:
@@ -223,8 +211,7 @@ def evaluate(scenario: str, ego: str, rsu: str, episodes: int, seed: int = 0, *,
     if episodes < 1:
         raise ValueError(f"episodes={episodes}; expected >= 1")
     env = CoopDriveEnv(scenario, overrides=tuple(overrides), render_mode="rgb_array" if render else None)
-    egos = {a: make_agent(ego, role="ego", overrides=ego_overrides) for a in env.ego_names}
-    rsus = {a: make_agent(rsu_preset(rsu), role="rsu", overrides=rsu_overrides) for a in env.rsu_names}
+    team = PolicyTeam(env, ego, rsu_preset(rsu), tuple(ego_overrides), tuple(rsu_overrides))
     seeds = [seed + k for k in range(episodes)]
     records = []
     iterator = seeds
@@ -237,7 +224,7 @@ def evaluate(scenario: str, ego: str, rsu: str, episodes: int, seed: int = 0, *,
         hook = None
         if render and k == render_episode:
             hook = lambda e, o: frames.append(frame_of(e, o))  # noqa: E731
-        records.append(run_episode(env, egos, rsus, s, on_step=hook, max_steps=max_steps))
+        records.append(run_episode(team, s, on_step=hook, max_steps=max_steps))
     summary = summarize(records, env.rsu_names)
     if render:
         write_gif(render, frames)

@@ -30,12 +30,14 @@ LOG_ROUTE_POINTS = 40  # route points in a log row (coopdrive.data.schema.ROUTE_
 
 
 class PolicyTeam:
-    """Policies for every agent of ``env``: ``ego`` and ``rsu`` are agent preset names."""
+    """Policies for every agent of ``env``: ``ego`` and ``rsu`` are agent preset names
+    (or paths), with optional ``--set params.x=...`` overrides each."""
 
-    def __init__(self, env: CoopDriveEnv, ego: str, rsu: str):
+    def __init__(self, env: CoopDriveEnv, ego: str, rsu: str, ego_overrides: tuple[str, ...] = (),
+                 rsu_overrides: tuple[str, ...] = ()):
         self.env = env
-        self.egos = {name: make_agent(ego, role="ego") for name in env.ego_names}
-        self.rsus = {name: make_agent(rsu, role="rsu") for name in env.rsu_names}
+        self.egos = {name: make_agent(ego, role="ego", overrides=ego_overrides) for name in env.ego_names}
+        self.rsus = {name: make_agent(rsu, role="rsu", overrides=rsu_overrides) for name in env.rsu_names}
 
     def reset(self, seed: int) -> tuple[dict, dict]:
         obs, infos = self.env.reset(seed=seed)

@@ -36,7 +36,7 @@ from coopdrive.environment.broadcast import ego_bsm, map_message
 from coopdrive.environment.onboard import MAP_LANES, MAP_POINTS, Onboard
 from coopdrive.environment.roadside import MAX_TRACKS, Roadside, routes_ahead
 from coopdrive.layout import MAX_AGE_S, ROUTE_POINTS, EgoFeature, TrackFeature
-from coopdrive.rewards import TERMS, at_fault, comfort_terms, time_to_collision
+from coopdrive.rewards import TERMS, TTC_HORIZON_S, at_fault, comfort_terms, time_to_collision
 from coopdrive.scenario import ScenarioConfig, load_scenario
 from coopdrive.sensors.camera import FrontCamera
 from coopdrive.sensors.ground import GroundTexture
@@ -147,6 +147,7 @@ class CoopDriveEnv(ParallelEnv):
         self.agents = list(self.possible_agents)
         self.done_egos: set[str] = set()
         self.crashed: set[str] = set()  # egos whose collision was already rewarded
+        self.ttc = {n: TTC_HORIZON_S for n in self.ego_names}  # [s] each ego's latest time to collision
         self.bsm_count = 0
         self.last_map_s = -np.inf
         self.delivered: list[tuple[np.ndarray, np.ndarray]] = []
@@ -281,6 +282,7 @@ class CoopDriveEnv(ParallelEnv):
             yaw = np.diff(np.unwrap(headings)) / FRAME_DT_S
             jerk, lateral = comfort_terms(speeds, yaw, FRAME_DT_S)
             ttc = time_to_collision(self.snapshot, row)
+            self.ttc[name] = ttc
             new_crash = status.crashed and name not in self.crashed
             if status.crashed:
                 self.crashed.add(name)
@@ -337,6 +339,7 @@ class CoopDriveEnv(ParallelEnv):
             "bytes_received": int(self.onboard[agent].bytes_received_step),
             "bytes_received_total": int(self.channel.bytes_received(agent)),
             "hidden": hidden, "hidden_tracked": hidden_tracked,
+            "ttc_s": float(min(self.ttc[agent], TTC_HORIZON_S)),  # capped at the projection horizon
             "crashed": bool(status.crashed), "off_road": bool(status.off_road), "arrived": bool(status.arrived),
             "progress_m": float(status.progress_m), "route_length_m": float(status.route_length_m),
         }
