@@ -107,8 +107,12 @@ def load_preset(
     order on top of the file; list items are addressed by index (``rsus.0.range_m=80``).
     """
     path = resolve_preset(kind, name_or_path)
-    data = read_toml(path)
-    source = str(path)
+    return from_toml_data(cls, read_toml(path), str(path), overrides)
+
+
+def from_toml_data(cls: type[T], data: dict[str, Any], source: str, overrides: Sequence[str] = ()) -> T:
+    """``cls`` from a parsed TOML mapping read from ``source``, with ``--set`` overrides
+    applied first (``data`` is changed in place); errors name the file and the overrides."""
     for item in overrides:
         apply_override(cls, data, item, source)
     if overrides:

@@ -21,7 +21,7 @@ from __future__ import annotations
 import dataclasses
 from typing import Any, Callable, Sequence
 
-from coopdrive.config import ConfigError, apply_override, from_dict, read_toml, resolve_preset
+from coopdrive.config import ConfigError, from_toml_data, read_toml, resolve_preset
 
 ROLES = ("ego", "rsu")
 
@@ -71,12 +71,7 @@ def load_agent_spec(name_or_path: str, overrides: Sequence[str] = ()) -> Any:
         ],
         frozen=True,
     )
-    source = str(path)
-    for item in overrides:
-        apply_override(spec_cls, data, item, source)
-    if overrides:
-        source += f" (with --set {' '.join(overrides)})"
-    return from_dict(spec_cls, data, source=source)
+    return from_toml_data(spec_cls, data, str(path), overrides)
 
 
 def make_agent(name_or_path: str, role: str | None = None, overrides: Sequence[str] = ()) -> Any:
