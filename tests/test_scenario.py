@@ -56,8 +56,9 @@ def test_seed_randomises_spawns_routes_and_pedestrians():
 
 def test_unknown_key_names_key_and_file(tmp_path):
     path = tmp_path / "mine.toml"
-    path.write_text(resolve_preset("envs", "intersection-occluded").read_text().replace(
-        "duration_s = 20.0", "duration_s = 20.0\nduraton = 3"))
+    text = resolve_preset("envs", "intersection-occluded").read_text()
+    assert "\n[world]\n" in text
+    path.write_text(text.replace("\n[world]\n", "\n[world]\nduraton = 3\n", 1))
     with pytest.raises(ConfigError) as e:
         load_scenario(path)
     assert "world.duraton" in str(e.value) and str(path) in str(e.value)

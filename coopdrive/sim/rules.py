@@ -9,10 +9,13 @@ than ``TIME_GAP_S`` apart: a gap-acceptance test, which unlike highway-env's
 same-instant test still flags a conflict when one of them changes speed a little.
 Leader and follower on consecutive roads of a route are IDM's business, not a conflict.
 
-Who yields: a vehicle that would drive into one standing in its way; otherwise the lane
+Who yields: a vehicle that would drive into one standing in its way, however hard it
+must brake (its stop point then lies just before the standing box, and it is flagged
+``hard``: it brakes up to its physical limit, never commits); otherwise the lane
 with the lower priority, or at equal priority the one behind (highway-env's rules),
-unless it can no longer stop before the conflict (more than ``MAX_YIELD_DECEL``): then
-it is committed and the other yields if it can. A yielding vehicle gets a stop point on
+unless it can no longer stop before the conflict (more than ``MAX_YIELD_DECEL``, or its
+stop point already lies behind its front bumper: it is in the junction): then it is
+committed and the other yields if it can. A yielding vehicle gets a stop point on
 its route before its first conflicting position, which it brakes for with IDM until
 the next check clears it. The world makes only traffic stop: yielding is the egos'
 policy's job (their stop points are a hint for scripted drivers).
@@ -36,11 +39,15 @@ YIELD_MARGIN_M = 3.0  # [m] stop this far before the first conflicting position
 TIME_GAP_S = 1.0  # [s] paths crossing less than this apart in time conflict
 MAX_YIELD_DECEL = 5.0  # [m/s^2] a vehicle that would need harder braking to yield is committed
 CROSSWALK_MARGIN_M = 1.0  # [m] stop line before a crosswalk's edge
+STOP_JAM_M = 1.0  # [m] how far before its stop point a braking vehicle comes to rest (traffic.STOP_JAM_M)
 COMFORT_DECEL = 4.0  # [m/s^2] the most a driver brakes for someone about to step out
 
 TIMES = np.arange(0.0, HORIZON_S, PRED_STEP_S)  # (T,) [s], t = 0 included
 STOP_SEARCH_M = 30.0  # [m] how far along its route a yielder looks for where to stop
 STOP_SAMPLES_M = np.arange(0.0, STOP_SEARCH_M, 1.5)  # [m] offsets of those samples
+BLOCK_SAMPLES_M = np.arange(0.0, STOP_SEARCH_M, 0.5)  # [m] finer: where a vehicle stops for a standing one
+BLOCK_MARGIN_M = 0.5  # [m] bumper-to-box clearance kept to a standing vehicle in the way
+PAST_STOP_M = 1.0  # [m] a front bumper this far past its stop point is in the conflict: it clears it
 
 
 def predict_boxes(routes, progress: np.ndarray, speed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -63,9 +70,11 @@ def predict_boxes(routes, progress: np.ndarray, speed: np.ndarray) -> tuple[np.n
 
 def right_of_way(routes, progress: np.ndarray, speed: np.ndarray, position: np.ndarray, heading: np.ndarray,
                  length: np.ndarray, width: np.ndarray, priority: np.ndarray, road_key: list,
-                 next_key: list, uid: np.ndarray, previous: frozenset = frozenset()) -> tuple[np.ndarray, frozenset]:
-    """Route arc length [m] of each vehicle's stop point (inf = no need to yield), and
-    the (yielder uid, other uid) decisions taken.
+                 next_key: list, uid: np.ndarray, previous: frozenset = frozenset()
+                 ) -> tuple[np.ndarray, np.ndarray, frozenset]:
+    """Route arc length [m] of each vehicle's front-bumper stop point (inf = no need to
+    yield), (N,) bool ``hard`` (it stops for someone standing in its way: brake as hard as
+    needed), and the (yielder uid, other uid) decisions taken.
 
     Inputs are per vehicle (N,): its route, progress along it [m], speed [m/s], world
     position (N, 2) and heading [rad], box size [m], lane priority, current road and the
@@ -75,9 +84,10 @@ def right_of_way(routes, progress: np.ndarray, speed: np.ndarray, position: np.n
     """
     n = len(routes)
     stop = np.full(n, np.inf)
+    hard = np.zeros(n, dtype=bool)
     decisions: set[tuple[int, int]] = set()
     if n < 2:
-        return stop, frozenset()
+        return stop, hard, frozenset()
     t = len(TIMES)
     pos, head = predict_boxes(routes, progress, speed)
     pos[:, 0], head[:, 0] = position, heading  # t = 0 is where they are now
@@ -102,12 +112,12 @@ def right_of_way(routes, progress: np.ndarray, speed: np.ndarray, position: np.n
         (lo[None, :, :] - hi[:, None, :]) > reach[:, :, None]).any(-1)
     pi_, pj_ = np.nonzero(np.triu(~related & ~apart, 1))
     if not len(pi_):
-        return stop, frozenset()
+        return stop, hard, frozenset()
     dt_ok = np.abs(TIMES[:, None] - TIMES[None, :]) <= TIME_GAP_S  # (T, T)
     d = np.linalg.norm(pos[pi_][:, :, None, :] - pos[pj_][:, None, :, :], axis=-1)  # (P, T, T)
     cand = (d < reach[pi_, pj_][:, None, None]) & dt_ok[None]
     if not cand.any():
-        return stop, frozenset()
+        return stop, hard, frozenset()
     big = box_corners(pos.reshape(-1, 2), head.reshape(-1), np.repeat(length * LENGTH_FACTOR, t),
                       np.repeat(width * WIDTH_FACTOR, t)).reshape(n, t, 4, 2)
     pk, ti, tj = np.nonzero(cand)
@@ -121,15 +131,19 @@ def right_of_way(routes, progress: np.ndarray, speed: np.ndarray, position: np.n
     stopped = speed < STOPPED_MPS
     pi_, pj_ = np.nonzero(np.triu(first < t, 1))  # conflicting pairs
     if not len(pi_):
-        return stop, frozenset()
+        return stop, hard, frozenset()
     # both directions of every pair at once: a = the one that might yield, b = the other
     a = np.concatenate([pi_, pj_])
     b = np.concatenate([pj_, pi_])
     s_stop = _stop_points(routes, progress, v_pred, length, width, big, first, a, b)  # (2P,)
     gap = s_stop - (progress[a] + length[a] / 2)
-    can_stop = speed[a] ** 2 <= 2 * MAX_YIELD_DECEL * np.maximum(gap, 0.0) + 1e-9  # (2P,)
+    # a stop point behind the bumper cannot be kept without parking in the conflict
+    can_stop = (gap > -PAST_STOP_M) & (speed[a] ** 2 <= 2 * MAX_YIELD_DECEL * np.maximum(gap, 0.0) + 1e-9)  # (2P,)
     # does b stand in a's way: b stopped and a's predicted path meets b's box as it stands
     blocks = stopped[b] & boxes_overlap(big[a].reshape(-1, 4, 2), np.repeat(now[b], t, axis=0)).reshape(-1, t).any(1)
+    s_block = np.full(len(a), np.inf)
+    if blocks.any():
+        s_block[blocks] = _block_points(routes, progress, length, width, now, a[blocks], b[blocks])
     n_pairs = len(pi_)
     for k in range(n_pairs):
         i, j = int(pi_[k]), int(pj_[k])
@@ -149,9 +163,33 @@ def right_of_way(routes, progress: np.ndarray, speed: np.ndarray, position: np.n
             if not can_stop[d] and can_stop[other_d]:
                 d = other_d  # committed: the other one waits
         yielder, other = int(a[d]), int(b[d])
-        stop[yielder] = min(stop[yielder], float(s_stop[d]))
+        if blocks[d] and np.isfinite(s_block[d]):
+            # the standing one is not going to move out of the way: stop just before it,
+            # whatever the braking (the comfortable point may already lie behind)
+            stop[yielder] = min(stop[yielder], float(s_block[d]))
+            hard[yielder] = True
+        else:
+            stop[yielder] = min(stop[yielder], float(s_stop[d]))
         decisions.add((int(uid[yielder]), int(uid[other])))
-    return stop, frozenset(decisions)
+    return stop, hard, frozenset(decisions)
+
+
+def _block_points(routes, progress, length, width, now, a, b) -> np.ndarray:
+    """Front-bumper stop points (route arc length [m]) of vehicles ``a[k]`` just before the
+    box of ``b[k]`` as it stands: the last place along a's route (every 0.5 m) where its
+    own box, lengthened by ``BLOCK_MARGIN_M``, stays clear of it (inf if none meets it
+    within ``STOP_SEARCH_M``)."""
+    m = len(BLOCK_SAMPLES_M)
+    out = np.full(len(a), np.inf)
+    for k, (i, j) in enumerate(zip(a, b)):
+        pts, hd = routes[i].pose_at(progress[i] + BLOCK_SAMPLES_M)
+        own = box_corners(pts, hd, np.full(m, length[i] + 2 * BLOCK_MARGIN_M), np.full(m, width[i]))
+        hit = boxes_overlap(own, np.repeat(now[j][None], m, axis=0))
+        if hit.any():
+            first = int(np.argmax(hit))
+            # the sample before the first touching one is clear; its front bumper is the stop
+            out[k] = progress[i] + BLOCK_SAMPLES_M[max(first - 1, 0)] + length[i] / 2
+    return out
 
 
 def _stop_points(routes, progress, v_pred, length, width, big, first, a, b) -> np.ndarray:

@@ -36,6 +36,7 @@ OFF_NETWORK_M = 3.0  # [m] beyond this distance from every candidate lane, searc
 SHORT_SUCCESSOR_M = 10.0  # [m] vehicles this far into a successor lane off the route still count as ahead
 NEIGHBOUR_LATERAL_M = 1.0  # [m] highway-env's on_lane margin for neighbour search
 STOP_JAM_M = 1.0  # [m] IDM jam distance to a stop line (front bumper to line)
+BRAKE_MAX = 9.0  # [m/s^2] physical braking limit (dry road), used when IDM's ACC_MAX is not enough
 ROUTE_END = ("<end>", "<end>")  # marker: the route ends on the lane searched
 
 
@@ -138,6 +139,7 @@ class TrafficVehicle(FastLaneMixin, IDMVehicle):
         self.desired_speed = float(desired_speed)
         self.stop_gap = np.inf
         self.yield_stop_s = np.inf  # [m] route arc length of a right-of-way stop point
+        self.stop_hard = False  # that stop point is for someone standing in its way
         self.crashed_time_s = 0.0
         self.on_state_update()
 
@@ -166,9 +168,15 @@ class TrafficVehicle(FastLaneMixin, IDMVehicle):
         if self.lane_index != self.target_lane_index:
             front, gap = self.road.front_vehicle(self, self.target_lane_index)
             accel = min(accel, self._idm(front, gap))
+        floor = -self.ACC_MAX
         if self.stop_gap < math.inf:
             accel = min(accel, self.stop_acceleration(self.stop_gap))
-        accel = max(-self.ACC_MAX, min(self.ACC_MAX, accel))
+            if self.stop_hard:
+                # someone stands in its way: brake as hard as it takes to stop short of
+                # them, beyond IDM's comfortable limit up to the physical one
+                need = self.speed ** 2 / (2 * max(self.stop_gap, 0.1))
+                floor = -min(BRAKE_MAX, max(self.ACC_MAX, need))
+        accel = max(floor, min(self.ACC_MAX, accel))
         self.action = {"steering": steering, "acceleration": accel}
 
     def _steering(self, target_lane_index: LaneIndex) -> float:

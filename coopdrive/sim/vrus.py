@@ -11,6 +11,10 @@ machine, stepped for all VRUs at once in numpy:
 - LEAVE: walk on to the end of the trimmed path and disappear;
 - STRUCK: hit by a vehicle: stand still, removed after ``STRUCK_CLEAR_S``.
 
+Nobody walks or rides into a vehicle: a VRU whose next step would take it within
+``VEHICLE_CLEARANCE_M`` of a vehicle's box (a car waiting on or at its crosswalk) stays
+where it is this frame and goes on once the way is clear.
+
 Some VRUs whose lead-in comes from behind an occluder (a building corner, a row of
 parked trucks) step out without waiting or looking: they skip WAIT. Every draw comes
 from the generator passed to :meth:`VruPopulation.reset` and :meth:`VruPopulation.step`.
@@ -34,6 +38,7 @@ GAP_LATERAL_M = 6.0  # [m] a vehicle is heading for the crosswalk if its course 
 STRUCK_CLEAR_S = 5.0  # [s] a struck VRU is removed after this long
 READY_S = 1.0  # [s] a waiting VRU with less wait left than this is about to step out
 DART_LEAD_M = (2.0, 8.0)  # [m] range of distances before the kerb where a darting VRU appears
+VEHICLE_CLEARANCE_M = 0.3  # [m] a VRU does not step closer than this to a vehicle's box
 
 
 class Phase(enum.IntEnum):
@@ -195,12 +200,19 @@ class VruPopulation:
 
     # ------------------------------------------------------------------ dynamics
     def step(self, dt: float, rng: np.random.Generator, new_uid: Callable[[], int],
-             crosswalk_centers: np.ndarray, vehicle_xy: np.ndarray, vehicle_vel: np.ndarray) -> None:
-        """Advance every VRU by ``dt`` [s], then remove finished ones and spawn arrivals."""
+             crosswalk_centers: np.ndarray, vehicle_xy: np.ndarray, vehicle_vel: np.ndarray,
+             vehicle_heading: np.ndarray | None = None, vehicle_size: np.ndarray | None = None) -> None:
+        """Advance every VRU by ``dt`` [s], then remove finished ones and spawn arrivals.
+
+        ``vehicle_heading`` (V,) [rad] and ``vehicle_size`` (V, 2) length, width [m], when
+        given, let VRUs wait instead of stepping into a vehicle's box."""
         c = self.config
         self._derived = None
         if len(self):
             speed = self.current_speed()
+            if vehicle_heading is not None and vehicle_size is not None and len(vehicle_xy):
+                speed = np.where(self._into_vehicle(self.s + speed * dt, vehicle_xy, vehicle_heading, vehicle_size),
+                                 0.0, speed)
             self.s = self.s + speed * dt
             ph = self.phase
             arrive = (ph == Phase.APPROACH) & (self.s >= self.tpl_kerb[self.tpl])
@@ -222,6 +234,22 @@ class VruPopulation:
             for kind, rate in ((ObjectClass.PEDESTRIAN, c.pedestrian_rate_hz), (ObjectClass.CYCLIST, c.cyclist_rate_hz)):
                 for _ in range(int(rng.poisson(rate * dt)) if rate > 0 else 0):
                     self._spawn(rng, new_uid, kind, initial=False)
+
+    def _into_vehicle(self, s_next: np.ndarray, xy: np.ndarray, heading: np.ndarray, size: np.ndarray) -> np.ndarray:
+        """(N,) bool: moving to ``s_next`` would take a VRU deeper into some vehicle's box
+        grown by its own half-size and ``VEHICLE_CLEARANCE_M`` (moving out stays allowed,
+        so one a vehicle has come up to is not held there)."""
+        reach = 0.5 * self.sizes()[:, :2].max(axis=1) + VEHICLE_CLEARANCE_M  # (N,)
+        c, s = np.cos(heading), np.sin(heading)
+
+        def depth(p: np.ndarray) -> np.ndarray:  # (N, V) > 0 inside the grown box
+            rel = p[:, None, :] - xy[None, :, :]
+            along = np.abs(rel[..., 0] * c + rel[..., 1] * s)
+            across = np.abs(-rel[..., 0] * s + rel[..., 1] * c)
+            return np.minimum(0.5 * size[None, :, 0] - along, 0.5 * size[None, :, 1] - across) + reach[:, None]
+
+        now, nxt = depth(self._pose(self.s)[0]), depth(self._pose(s_next)[0])
+        return ((nxt > 0) & (nxt > now + 1e-9)).any(axis=1)
 
     def _gaps(self, centers: np.ndarray, xy: np.ndarray, vel: np.ndarray) -> np.ndarray:
         """(C,) bool: no vehicle heading for the crosswalk arrives within GAP_S."""

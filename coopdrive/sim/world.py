@@ -221,7 +221,10 @@ class World:
         self.road.step(FRAME_DT_S)
         self._kin = None  # vehicles moved: recompute their world-frame state once
         snap_xy, snap_vel = self._vehicle_kinematics()
-        self.vrus.step(FRAME_DT_S, self.rng_vru, self._new_uid, self.crosswalk_centers, snap_xy, snap_vel)
+        vs = self.road.vehicles
+        self.vrus.step(FRAME_DT_S, self.rng_vru, self._new_uid, self.crosswalk_centers, snap_xy, snap_vel,
+                       vehicle_heading=hw_to_world_heading(np.array([v.heading for v in vs], dtype=np.float64)),
+                       vehicle_size=np.array([(v.LENGTH, v.WIDTH) for v in vs], dtype=np.float64).reshape(-1, 2))
         self._collide(before)
         for v in self.traffic:
             if v.crashed:
@@ -248,7 +251,7 @@ class World:
         if len(vs) < 2:
             return
         xy, _ = self._vehicle_kinematics()
-        stop, self._yields = rules.right_of_way(
+        stop, hard, self._yields = rules.right_of_way(
             routes=[v.itinerary for v in vs], progress=np.array([v.route_progress for v in vs]),
             speed=np.array([v.speed for v in vs]), position=xy,
             heading=hw_to_world_heading(np.array([v.heading for v in vs])),
@@ -257,8 +260,23 @@ class World:
             next_key=[next_road_of(v, v.lane_index) for v in vs],
             uid=np.array([v.uid for v in vs]), previous=self._yields,
         )
-        for v, s in zip(vs, stop):
+        for v, s, h in zip(vs, stop, hard):
+            front = v.route_progress + v.LENGTH / 2
+            if np.isfinite(s) and not h:
+                s = self._before_crosswalk(v, float(s), front)
             v.yield_stop_s = float(s)
+            v.stop_hard = bool(h)
+
+    def _before_crosswalk(self, v, stop_s: float, front: float) -> float:
+        """A right-of-way stop point (front bumper, route arc length [m]) moved back to
+        before a crosswalk that the standing vehicle would cover: a car yielding at the
+        junction edge otherwise waits on the crosswalk, where people walk into it. Left
+        as it is once the bumper is already onto that crosswalk (backing up is no option)."""
+        for _, entry, exit_ in self.routes.crosswalks(*v.cw_key):
+            line = entry - rules.CROSSWALK_MARGIN_M
+            if stop_s > line and stop_s - v.LENGTH - rules.STOP_JAM_M < exit_ and front <= line + 0.5:
+                return min(stop_s, line)
+        return stop_s
 
     def _stop_gaps(self) -> None:
         """Where each vehicle must stop: crosswalks in use and right-of-way points.
@@ -282,7 +300,10 @@ class World:
             cw = np.full(len(vs), np.inf)
         for v, g, f in zip(vs, cw, front):
             y = v.yield_stop_s - f
-            committed = y < -1.0 and v.speed >= rules.STOPPED_MPS  # moving past its stop point: clear the junction
+            # past its stop point it is in the conflict already: clear the junction rather
+            # than park in the crossing path (slow or not); a hard stop (someone standing
+            # in its way) is never skipped
+            committed = y < -rules.PAST_STOP_M and not v.stop_hard
             v.stop_gap = min(g, np.inf if committed else max(y, 0.0))
 
     def _collide(self, before: list[np.ndarray]) -> None:
