@@ -64,11 +64,16 @@ class Timer:
         return out
 
 
+# highway-env's intersection-v0 traffic and episode length, applied to our scenario so
+# both sides simulate the same traffic (our presets may run lighter or longer).
+SAME_TRAFFIC = ("traffic.initial_vehicles=10", "traffic.spawn_probability=0.6", "world.duration_s=20")
+
+
 class Ours:
-    """Our scenario with all its sensing, one episode at a time."""
+    """Our scenario with all its sensing, one episode at a time, with highway-env's traffic."""
 
     def __init__(self, scenario: str):
-        self.cfg = cfg = load_scenario(scenario)
+        self.cfg = cfg = load_scenario(scenario, SAME_TRAFFIC)
         self.world = World(cfg)
         self.texture = GroundTexture(self.world.ground_map, cfg.camera.ground_resolution_m)  # once per scenario
         self.trackers = [Tracker(cfg.tracker) for _ in cfg.rsus]
