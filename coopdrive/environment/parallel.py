@@ -21,7 +21,6 @@ Observations, actions and the per-agent spaces are documented in the README
 
 from __future__ import annotations
 
-import functools
 import warnings
 from typing import Any
 
@@ -127,11 +126,9 @@ class CoopDriveEnv(ParallelEnv):
                               dtype=np.float32)
         return spaces.Box(0.0, 1.0, (MAX_TRACKS,), np.float32)
 
-    @functools.lru_cache(maxsize=None)
     def observation_space(self, agent: str) -> spaces.Space:
-        return self._obs_spaces[agent]
+        return self._obs_spaces[agent]  # built once in __init__: the same object every call
 
-    @functools.lru_cache(maxsize=None)
     def action_space(self, agent: str) -> spaces.Space:
         return self._act_spaces[agent]
 
