@@ -120,6 +120,18 @@ def from_toml_data(cls: type[T], data: dict[str, Any], source: str, overrides: S
     return from_dict(cls, data, source=source)
 
 
+def jsonable(value: Any) -> Any:
+    """A config value (e.g. ``dataclasses.asdict`` of one) as strict JSON: tuples become
+    lists and infinities the strings "inf"/"-inf" (TOML reads those back as floats)."""
+    if isinstance(value, dict):
+        return {k: jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [jsonable(v) for v in value]
+    if isinstance(value, float) and value in (float("inf"), float("-inf")):
+        return str(value)
+    return value
+
+
 # --------------------------------------------------------------------------- overrides
 def apply_override(cls: type, data: dict[str, Any], item: str, source: str = "") -> None:
     """Apply one ``a.b.c=value`` override to the raw mapping ``data`` in place.

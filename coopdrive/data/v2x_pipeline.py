@@ -24,7 +24,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from coopdrive.config import from_dict
+from coopdrive.config import from_dict, jsonable
 from coopdrive.v2x.config import ChannelConfig, SdsmConfig, TokenConfig
 
 # The codec, channel and token modules are imported where they are used: reading a log
@@ -58,21 +58,11 @@ class ReplayContext:
     tokens: TokenConfig = field(default_factory=TokenConfig)  # how the ego builds tokens
 
     def to_dict(self) -> dict[str, Any]:
-        return _jsonable(dataclasses.asdict(self))
+        return jsonable(dataclasses.asdict(self))
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> "ReplayContext":
         return from_dict(cls, _from_json(dict(data)), source="manifest.json replay")
-
-
-def _jsonable(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {k: _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, float) and not np.isfinite(x):
-        return str(x)  # strict JSON has no inf: written as "inf", read back by _from_json
-    return x
 
 
 def _from_json(x: Any) -> Any:

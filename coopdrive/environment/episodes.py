@@ -17,7 +17,7 @@ from typing import Any, Iterator
 
 import numpy as np
 
-from coopdrive.config import ConfigError, preset_names
+from coopdrive.config import ConfigError, jsonable, preset_names
 from coopdrive.data.emit import merge_tracks, tracks_column
 from coopdrive.data.v2x_pipeline import ReplayContext, RsuSite
 from coopdrive.data.sources import EpisodeSpec, ResolvedSource, register_source
@@ -140,20 +140,10 @@ def env_source(scenario: str, ego: str, rsu: str) -> ResolvedSource | None:
     if ego_spec.role != "ego" or rsu_spec.role != "rsu":
         raise ConfigError(f"--ego {ego!r} must be an ego preset and --rsu {rsu!r} an rsu preset")
     resolved = {"scenario": dataclasses.asdict(config), "ego": _spec_dict(ego_spec), "rsu": _spec_dict(rsu_spec)}
-    return ResolvedSource(EnvEpisodeSource(scenario, ego, rsu), _jsonable(resolved), "coopdrive.environment.episodes",
+    return ResolvedSource(EnvEpisodeSource(scenario, ego, rsu), jsonable(resolved), "coopdrive.environment.episodes",
                           replay_context(config))
 
 
 def _spec_dict(spec) -> dict:
     return {"role": spec.role, "policy": spec.policy, "summary": spec.summary, "params": dataclasses.asdict(spec.params)}
 
-
-def _jsonable(value):
-    """Tuples to lists and inf to strings, so the resolved config is strict JSON."""
-    if isinstance(value, dict):
-        return {k: _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, float) and not np.isfinite(value):
-        return str(value)
-    return value

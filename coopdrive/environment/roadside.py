@@ -57,16 +57,16 @@ class Roadside:
     # ------------------------------------------------------------------ perception
     def scan(self, snap: Snapshot, rng: np.random.Generator) -> None:
         """One detector scan and tracker update at the snapshot's time."""
-        self.tracks = self.tracker.step(self.sensor.sense(snap, rng))
+        t = self.tracker.step(self.sensor.sense(snap, rng))
+        # The tracker coasts a track that left coverage; an RSU does not report what it
+        # can no longer see. Filtered once here: every reader this step shares it.
+        if len(t):
+            t = _select(t, np.flatnonzero(np.hypot(*(t.position - self.position).T) <= self.config.range_m))
+        self.tracks = t
 
     def confirmed(self) -> TrackSet | None:
-        """Confirmed tracks still inside the sensor's range (the tracker coasts a track
-        that left coverage; an RSU does not report what it can no longer see)."""
-        t = self.tracks
-        if t is None or len(t) == 0:
-            return t
-        keep = np.hypot(*(t.position - self.position).T) <= self.config.range_m
-        return _select(t, np.flatnonzero(keep))
+        """Confirmed tracks still inside the sensor's range, as of the last scan."""
+        return self.tracks
 
     def _assign_slots(self, tracks: TrackSet) -> np.ndarray:
         """(T,) slot of each track: existing tracks keep theirs, new ones take free slots
