@@ -1,12 +1,15 @@
 """The expert's closed-loop figures per V2X scenario, and the policy comparison table.
 
 Part 1 (``expert``): the privileged expert over N seeded episodes (default 200, seeds
-0..N-1) on each V2X scenario with the ``all`` RSU policy: collision % and route
-completion with 95 % intervals (Wilson / Student-t), against the targets (collision
-< 1 %, route completion > 90 %).
+0..N-1) on each V2X scenario: collision % and route completion with 95 % intervals
+(Wilson / Student-t), against the targets (collision < 1 %, route completion > 90 %).
+The expert reads only the ground truth, so by default its episodes run on the bare
+world (coopdrive/expert_world.py: the same episodes as the environment, ~15x faster,
+``--workers`` processes); ``--env`` runs them through the full environment instead.
 
-Part 2 (``compare``): on the occluded presets, expert / idm-camera / idm-v2x under the
-none / risk / all RSU policies, plus constant velocity, all on the same seeds. The
+Part 2 (``compare``): on the occluded presets, idm-v2x under the none / risk / all RSU
+policies, and once each the egos that ignore V2X (their episodes are the same under
+every RSU policy): expert, idm-camera and constant velocity, all on the same seeds. The
 claim to check: the camera-only IDM crashes visibly more often than the V2X one.
 
     python benchmarks/expert_report.py                 # both parts, 200 / 100 episodes
@@ -29,18 +32,23 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 from coopdrive.eval import evaluate  # noqa: E402
 from coopdrive.eval_cli import format_table  # noqa: E402
+from coopdrive.expert_world import evaluate_expert_world  # noqa: E402
 
 V2X_SCENARIOS = ("intersection-occluded", "intersection-dense", "midblock-crossing", "multi-cav-intersection")
 OCCLUDED = ("intersection-occluded", "midblock-crossing")
-EGOS = ("expert", "idm-camera", "idm-v2x")
-RSUS = ("none", "risk", "all")
+# (ego, RSU) rows of part 2: only idm-v2x reads the SDSMs, so only it runs under each RSU policy
+COMPARE_ROWS = (("expert", "all"), ("idm-camera", "none"), ("idm-v2x", "none"), ("idm-v2x", "risk"),
+                ("idm-v2x", "all"), ("constant-velocity", "none"))
 TARGET_COLLISION = 0.01  # [1] the expert's collision rate must stay below this
 TARGET_COMPLETION = 0.90  # [1] and its mean route completion above this
 
 
-def _row(scenario, ego, rsu, n, seed, max_steps, out, overrides):
+def _row(scenario, ego, rsu, n, seed, max_steps, out, overrides, world_only=False, workers=1):
     t0 = time.perf_counter()
-    r = evaluate(scenario, ego, rsu, n, seed, overrides=overrides, progress=True, max_steps=max_steps)
+    if world_only:
+        r = evaluate_expert_world(scenario, n, seed, overrides=overrides, workers=workers, max_steps=max_steps)
+    else:
+        r = evaluate(scenario, ego, rsu, n, seed, overrides=overrides, progress=True, max_steps=max_steps)
     r["wall_s"] = time.perf_counter() - t0
     if out:
         with open(out, "a") as f:
@@ -60,6 +68,8 @@ def main(argv=None) -> int:
     ap.add_argument("--occluded", default=",".join(OCCLUDED), help="scenarios of part 2")
     ap.add_argument("--set", dest="overrides", action="append", default=[], help="scenario override (repeatable)")
     ap.add_argument("--out", default=None, help="append each finished row to this JSON-lines file")
+    ap.add_argument("--env", action="store_true", help="part 1 through the full environment (slow)")
+    ap.add_argument("--workers", type=int, default=2, help="processes for part 1 on the bare world (default 2)")
     ap.add_argument("--quick", action="store_true", help="2 episodes of at most 8 steps per row")
     ap.add_argument("--json", action="store_true", help="end with one JSON object")
     args = ap.parse_args(argv)
@@ -69,12 +79,16 @@ def main(argv=None) -> int:
         max_steps = 8
     result = {"expert": [], "compare": {}}
     if args.part in ("expert", "both"):
-        rows = [_row(s, "expert", "all", n_exp, args.seed, max_steps, args.out, args.overrides)
-                for s in args.scenarios.split(",")]
-        print("== expert (privileged), RSU policy 'all' ==")
+        rows = [_row(s, "expert", "all", n_exp, args.seed, max_steps, args.out, args.overrides,
+                     world_only=not args.env, workers=args.workers) for s in args.scenarios.split(",")]
+        print("== expert (privileged)" + ("" if args.env else ", on the bare world") + " ==")
         for r in rows:
-            print(format_table([r]).split("\n  unit")[0])
             c, rc = r["collision"], r["route_completion"]
+            f, a = r["at_fault"], r["arrived"]
+            print(f"{r['scenario']}: {r['episodes']} episodes, collision {100 * c['rate']:.1f} % "
+                  f"[{100 * c['low']:.1f}, {100 * c['high']:.1f}] (at fault {100 * f['rate']:.1f} %), "
+                  f"route completion {rc['mean']:.3f} [{rc['low']:.3f}, {rc['high']:.3f}], "
+                  f"arrived {100 * a['rate']:.1f} %, {r['wall_s']:.0f} s")
             ok = c["rate"] < TARGET_COLLISION and rc["mean"] > TARGET_COMPLETION
             print(f"  target collision < {100 * TARGET_COLLISION:g} %, route completion > {TARGET_COMPLETION:g}: "
                   f"{'met' if ok else 'NOT met'}\n")
@@ -82,8 +96,7 @@ def main(argv=None) -> int:
                                                         "arrived", "route_completion", "wall_s")})
     if args.part in ("compare", "both"):
         for s in args.occluded.split(","):
-            rows = [_row(s, e, r, n_cmp, args.seed, max_steps, args.out, args.overrides) for e in EGOS for r in RSUS]
-            rows.append(_row(s, "constant-velocity", "none", n_cmp, args.seed, max_steps, args.out, args.overrides))
+            rows = [_row(s, e, r, n_cmp, args.seed, max_steps, args.out, args.overrides) for e, r in COMPARE_ROWS]
             print(f"== comparison on {s} ==")
             print(format_table(rows))
             print()

@@ -70,17 +70,37 @@ class Expert:
         ego_route = rotate(pts - xy, -heading)
         obstacles = self.predict(world, snap, row, xy, heading)
         ego = world.egos[i]
-        hint = float(getattr(ego, "stop_gap", np.inf)) if self.params.rule_hints else np.inf
-        if ego.lane_index[:2] in world.layout.junction_roads:
-            # inside the junction the rules' "stop here" (a slow vehicle past its stop point)
-            # would leave it standing in the crossing traffic's way: clear the junction instead
-            hint = np.inf
         crosswalks = world.route_crosswalks(route)[:, 1:] - s0  # (C, 2) [m] ahead of the ego
         junctions = np.array([(m.s_start, m.s_end) for m in route.maneuvers]).reshape(-1, 2) - s0
+        hint = self._hint(world, ego, junctions, float(snap.length[row])) if self.params.rule_hints else np.inf
         self.last = plan_along_path(ego_route, float(snap.speed[row]), world.scenario.world.speed_limit_mps,
                                     float(snap.length[row]), float(snap.width[row]), obstacles, self.params, hint,
                                     keep_clear=np.vstack([crosswalks, junctions]))
         return self.last.plan
+
+    @staticmethod
+    def _hint(world, ego, junctions: np.ndarray, length: float) -> float:
+        """[m] the rules' stop point ahead of the front bumper that the expert keeps.
+
+        Inside the junction none but for another ego: the rules' "stop here" (a slow
+        vehicle past its stop point) would leave it standing in the crossing traffic's
+        way; it clears the junction instead. Before the junction, a crosswalk stop on the far side of it
+        (people on the exit's crosswalk) is left to the expert's own predictions of those
+        people: the rules would hold it at the junction until the crosswalk is empty,
+        which with a steady stream of walkers is most of an episode, while the planner
+        goes when they will have crossed by the time it gets there and never stops in
+        the junction to wait for them (``keep_clear``)."""
+        if ego.lane_index[:2] in world.layout.junction_roads:
+            # except where the rules make it give way to another ego: every ego's expert
+            # takes the same rules' decision, so exactly one of two egos waits
+            egos = {e.uid for e in world.egos}
+            gives_way = any(y == ego.uid and o in egos for y, o in world.right_of_way_decisions)
+            return float(ego.yield_gap) if gives_way else np.inf
+        cw = float(ego.crosswalk_gap)
+        ahead = junctions[junctions[:, 1] > 0.0]
+        if np.isfinite(cw) and len(ahead) and 0.5 * length + cw > ahead[0, 0]:
+            return float(ego.yield_gap)
+        return float(ego.stop_gap)
 
     def env_expert(self) -> "EnvExpert":
         """This expert with the environment's ``expert=`` interface."""
@@ -118,9 +138,18 @@ class Expert:
             if route is None or v.crashed:
                 continue
             s_now = float(v.route_progress)
-            s = s_now + max(float(v.speed), 0.0) * times  # (T,)
+            v0 = max(float(v.speed), 0.0)
             gap = float(getattr(v, "stop_gap", np.inf))
-            if np.isfinite(gap) and not hasattr(v, "tracker"):  # traffic obeys its stop point
+            traffic = not hasattr(v, "tracker")
+            if traffic and not np.isfinite(gap) and v0 < v.target_speed:
+                # nothing holds it: IDM takes it up to its desired speed (one waiting at a
+                # junction that its rules have just released is about to move off)
+                a = float(v.COMFORT_ACC_MAX)
+                tc = np.minimum(times, (v.target_speed - v0) / a)
+                s = s_now + v0 * times + 0.5 * a * tc ** 2 + a * tc * (times - tc)
+            else:
+                s = s_now + v0 * times  # (T,)
+            if np.isfinite(gap) and traffic:  # traffic obeys its stop point
                 s = np.minimum(s, s_now + max(gap, 0.0))
             pts, h = route.pose_at(np.minimum(s, route.length))
             # the route's centreline is where the vehicle will be; keep its lateral offset now

@@ -45,6 +45,7 @@ STOP_JAM_M = 1.0  # [m] IDM jam distance in front of a stop line (front bumper t
 FOLLOWER_DEG = 60.0  # [deg] users behind the ego heading within this of its heading follow it
 MAX_ZONES = 4  # [1] stop proposals for the nearest conflict zones only
 CLEARING_MPS = 3.0  # [m/s] a rollout ending slower than this on a keep-clear interval blocks it
+QUEUE_MPS = 3.0  # [m/s] a leader slower than this may stop where it is (sim.traffic.QUEUE_MPS)
 MOVED_M = 0.3  # [m] a rollout this far from where the ego stands has moved (its conflicts are its own)
 
 
@@ -306,6 +307,13 @@ def plan_along_path(route: np.ndarray, speed_mps: float, speed_limit_mps: float,
     v_max = p.cruise_fraction * speed_limit_mps
     if np.isfinite(stop_gap_m):  # a rule stop point on a crosswalk: stop before the crosswalk instead
         stop_gap_m = _clear_of(stop_gap_m - STOP_JAM_M, keep_clear, length_m, speed_mps, p) + STOP_JAM_M
+    if keep_clear is not None and np.isfinite(gap) and v_lead < QUEUE_MPS:
+        # behind a slow leader, do not queue onto a crosswalk or into the junction that
+        # its tail leaves no room to leave: wait before it (the traffic's rule too)
+        rest = gap - p.jam_m  # [m] how much farther it would roll behind the leader
+        line = _clear_of(rest, keep_clear, length_m, speed_mps, p)
+        if line < rest:
+            stop_gap_m = min(stop_gap_m, max(line, 0.0) + STOP_JAM_M)
     proposals: list[tuple[str, np.ndarray]] = []
     for f in p.speed_fractions:
         proposals.append((f"cruise@{f:g}", _rollout(speed_mps, f * v_max, gap, v_lead, stop_gap_m, p,
@@ -317,7 +325,8 @@ def plan_along_path(route: np.ndarray, speed_mps: float, speed_limit_mps: float,
         proposals.append((f"stop@{line:.1f}", _rollout(speed_mps, v_max, gap, v_lead, g, p, p.horizon_s, p.jam_m)[0]))
     if keep_clear is not None:  # wait in front of each keep-clear interval ahead that can still be kept clear
         for a, _ in np.asarray(keep_clear, dtype=np.float64).reshape(-1, 2):
-            line = a - 0.5 * length_m - p.margin_lon_m
+            # before the junction, but not on the crosswalk just before it
+            line = _clear_of(a - 0.5 * length_m - p.margin_lon_m, keep_clear, length_m, speed_mps, p)
             if line >= speed_mps * speed_mps / (2 * p.max_decel):
                 g = min(stop_gap_m, line + STOP_JAM_M)
                 proposals.append((f"stop@{line:.1f}", _rollout(speed_mps, v_max, gap, v_lead, g, p, p.horizon_s,
@@ -327,8 +336,7 @@ def plan_along_path(route: np.ndarray, speed_mps: float, speed_limit_mps: float,
     for name, s in proposals:
         first = _first_conflict(path_here, s, boxes, length_m, width_m, p, ob.vulnerable)
         safe = not np.isfinite(first) or first > times[-1]
-        clear = not _blocks(s, keep_clear, length_m)
-        key = (1, clear, s[-1]) if safe else (0, first, -s[-1])
+        key = (1, -_blocks(s, keep_clear, length_m), s[-1]) if safe else (0, first, -s[-1])
         if best_key is None or key > best_key:
             best, best_key = (name, s, safe), key
     name, s, safe = best
@@ -341,15 +349,19 @@ def plan_along_path(route: np.ndarray, speed_mps: float, speed_limit_mps: float,
     return Decision(disp.astype(np.float32), s, name, bool(safe), zones)
 
 
-def _blocks(s: np.ndarray, keep_clear: np.ndarray | None, length: float) -> bool:
-    """Does a rollout end with its box on a keep-clear interval (a crosswalk, the
-    junction) slower than ``CLEARING_MPS``? Then it is about to stand there, in the way
-    of crossing traffic and people: enter only what you can clear ("don't block the box")."""
-    if keep_clear is None or len(s) < 2:
-        return False
+def _blocks(s: np.ndarray, keep_clear: np.ndarray | None, length: float) -> int:
+    """How many keep-clear intervals (crosswalks, the junction) a rollout ends standing
+    on (slower than ``CLEARING_MPS``) that the ego has not entered yet. Standing there
+    blocks crossing traffic and people: enter only what you can clear ("don't block the
+    box"). One it is already in does not count: there, progress is how it gets out; and
+    when every choice blocks something (the front is on a crosswalk just before the
+    junction), the one that blocks fewer, i.e. waits before the junction, wins."""
+    if keep_clear is None or len(s) < 2 or (s[-1] - s[-2]) / CHECK_DT_S >= CLEARING_MPS:
+        return 0
     kc = np.asarray(keep_clear, dtype=np.float64).reshape(-1, 2)
     on_end = (s[-1] + 0.5 * length > kc[:, 0]) & (s[-1] - 0.5 * length < kc[:, 1])
-    return bool(on_end.any() and (s[-1] - s[-2]) / CHECK_DT_S < CLEARING_MPS)
+    entered = 0.5 * length > kc[:, 0]  # the front bumper is already past its start
+    return int((on_end & ~entered).sum())
 
 
 def _clear_of(line: float, keep_clear: np.ndarray | None, length: float, speed: float, p: IdmParams) -> float:

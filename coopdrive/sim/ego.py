@@ -56,6 +56,8 @@ class EgoVehicle(FastLaneMixin, Vehicle):
         self.arrived = False
         self.yield_stop_s = np.inf  # [m] route arc length where right of way says stop (a hint)
         self.stop_gap = np.inf  # [m] front bumper to the nearest required stop (a hint)
+        self.crosswalk_gap = np.inf  # [m] the part of it for people on a crosswalk ...
+        self.yield_gap = np.inf  # [m] ... and the part for right of way
         self.stop_hard = False  # the yield stop is for someone standing in its way (a hint)
         self.on_state_update()
 

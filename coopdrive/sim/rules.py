@@ -33,7 +33,8 @@ from coopdrive.sim.shapes import box_corners, boxes_overlap
 HORIZON_S = 3.0  # [s] prediction horizon (highway-env: 3 s)
 PRED_STEP_S = 0.25  # [s] (highway-env: 0.25 s)
 CREEP_MPS = 3.0  # [m/s] speed assumed for slower vehicles' predictions
-STOPPED_MPS = 1.0  # [m/s] a vehicle slower than this is standing
+STOPPED_MPS = 3.0  # [m/s] a vehicle slower than this may stand still the next moment: it counts as standing in
+# the way (brake lights; the check runs every 0.5 s, in which a 3 m/s vehicle can stop)
 LENGTH_FACTOR, WIDTH_FACTOR = 1.5, 0.9  # highway-env's enlarged boxes for conflict tests
 YIELD_MARGIN_M = 3.0  # [m] stop this far before the first conflicting position
 TIME_GAP_S = 1.0  # [s] paths crossing less than this apart in time conflict

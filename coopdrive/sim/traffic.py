@@ -36,8 +36,15 @@ OFF_NETWORK_M = 3.0  # [m] beyond this distance from every candidate lane, searc
 SHORT_SUCCESSOR_M = 10.0  # [m] vehicles this far into a successor lane off the route still count as ahead
 NEIGHBOUR_LATERAL_M = 1.0  # [m] highway-env's on_lane margin for neighbour search
 STOP_JAM_M = 1.0  # [m] IDM jam distance to a stop line (front bumper to line)
+QUEUE_MPS = 3.0  # [m/s] a leader slower than this may stop where it is: leave the area behind it clear
+CROSSWALK_MARGIN_M = 1.0  # [m] stop line before a keep-clear interval (rules.CROSSWALK_MARGIN_M)
 BRAKE_MAX = 9.0  # [m/s^2] physical braking limit (dry road), used when IDM's ACC_MAX is not enough
 ROUTE_END = ("<end>", "<end>")  # marker: the route ends on the lane searched
+# [m] centre-to-axle distance of the bicycle model. highway-env uses half the length,
+# which for a 10 m truck halves the yaw rate of a 5 m car: it swept wide through every
+# turn, into cars waiting at the stop line. A rigid truck's wheelbase is ~6 m of its
+# 10-12 m, so trucks steer like highway-env's cars and their box overhangs the axles.
+MAX_HALF_WHEELBASE_M = 2.5
 
 
 def next_road_of(vehicle, lane_index: LaneIndex):
@@ -68,6 +75,11 @@ class FastLaneMixin:
     lane_lat: float = 0.0
     route_progress: float = 0.0
 
+    @property
+    def half_wheelbase(self) -> float:
+        """[m] centre-to-axle distance of the bicycle model (see MAX_HALF_WHEELBASE_M)."""
+        return min(self.LENGTH / 2, MAX_HALF_WHEELBASE_M)
+
     def kinematics_step(self, dt: float) -> None:
         """highway-env's ``Vehicle.step`` (the same bicycle equations and action clipping),
         in scalar math: numpy on scalars costs more than the arithmetic itself."""
@@ -80,7 +92,7 @@ class FastLaneMixin:
             self.position += self.impact
             self.crashed = True
             self.impact = None
-        self.heading += self.speed * math.sin(beta) / (self.LENGTH / 2) * dt
+        self.heading += self.speed * math.sin(beta) / self.half_wheelbase * dt
         self.speed += self.action["acceleration"] * dt
         self.on_state_update()
 
@@ -137,10 +149,14 @@ class TrafficVehicle(FastLaneMixin, IDMVehicle):
         self.COMFORT_ACC_MIN = params.comfort_acc_min
         self.POLITENESS = params.politeness
         self.desired_speed = float(desired_speed)
-        self.stop_gap = np.inf
+        self.stop_gap = np.inf  # [m] min of the two below (set by the world every frame)
+        self.crosswalk_gap = self.yield_gap = np.inf
         self.yield_stop_s = np.inf  # [m] route arc length of a right-of-way stop point
         self.stop_hard = False  # that stop point is for someone standing in its way
         self.crashed_time_s = 0.0
+        # (K, 2) route arc lengths [m] of the crosswalks and junctions along its route, in
+        # order: it does not queue into one it cannot leave (set by the world)
+        self.keep_clear = np.zeros((0, 2))
         self.on_state_update()
 
     def act(self, action=None) -> None:
@@ -165,6 +181,8 @@ class TrafficVehicle(FastLaneMixin, IDMVehicle):
         steering = self._steering(self.target_lane_index)
         front, gap = self.road.front_vehicle(self, self.lane_index)
         accel = self._idm(front, gap)
+        if front is not None and len(self.keep_clear):
+            accel = min(accel, self._keep_clear_accel(front, gap))
         if self.lane_index != self.target_lane_index:
             front, gap = self.road.front_vehicle(self, self.target_lane_index)
             accel = min(accel, self._idm(front, gap))
@@ -179,6 +197,23 @@ class TrafficVehicle(FastLaneMixin, IDMVehicle):
         accel = max(floor, min(self.ACC_MAX, accel))
         self.action = {"steering": steering, "acceleration": accel}
 
+    def _keep_clear_accel(self, front, gap: float) -> float:
+        """IDM acceleration that keeps it out of a crosswalk or junction it could not
+        leave: behind a slow leader whose tail leaves no room for it past the end of one
+        it has not entered yet, it stops before that one instead of queueing onto it
+        ("don't block the box"; a car standing on a crosswalk holds the people on it, who
+        in turn hold the traffic that waits for them)."""
+        if front.speed >= QUEUE_MPS:
+            return math.inf
+        s_front = self.route_progress + self.LENGTH / 2
+        rest = self.route_progress + gap - front.LENGTH / 2 - STOP_JAM_M  # where its bumper would come to rest
+        stop = rest
+        for a, b in self.keep_clear[::-1]:  # from the far end: moving back may land on an earlier one
+            line = a - CROSSWALK_MARGIN_M
+            if stop > line and stop - self.LENGTH < b and s_front <= line + 0.5:
+                stop = line
+        return self.stop_acceleration(stop - s_front) if stop < rest else math.inf
+
     def _steering(self, target_lane_index: LaneIndex) -> float:
         """ControlledVehicle.steering_control: lateral P -> heading reference -> heading P."""
         lane = self.road.network.get_lane(target_lane_index)
@@ -191,7 +226,7 @@ class TrafficVehicle(FastLaneMixin, IDMVehicle):
         heading_cmd = math.asin(max(-1.0, min(1.0, -self.KP_LATERAL * lat / v)))
         heading_ref = future_heading + max(-math.pi / 4, min(math.pi / 4, heading_cmd))
         err = (heading_ref - self.heading + math.pi) % (2 * math.pi) - math.pi
-        slip = math.asin(max(-1.0, min(1.0, self.LENGTH / 2 / v * self.KP_HEADING * err)))
+        slip = math.asin(max(-1.0, min(1.0, self.half_wheelbase / v * self.KP_HEADING * err)))
         steering = math.atan(2 * math.tan(slip))
         return max(-self.MAX_STEERING_ANGLE, min(self.MAX_STEERING_ANGLE, steering))
 

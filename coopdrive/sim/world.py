@@ -159,6 +159,10 @@ class World:
         v = TrafficVehicle(self.road, position, lane.heading_at(s), speed_mps, lane_index,
                            self.routes.route(lane_index, destination), tc, size, desired, uid=self._new_uid())
         v.cw_key = (lane_index, destination)
+        crosswalks = self.routes.crosswalks(lane_index, destination)[:, 1:]
+        junctions = np.array([(m.s_start, m.s_end) for m in v.itinerary.maneuvers]).reshape(-1, 2)
+        keep = np.vstack([crosswalks.reshape(-1, 2), junctions])
+        v.keep_clear = keep[np.argsort(keep[:, 0])]
         v.randomize_behavior()
         self.traffic.append(v)
         self.road.vehicles = list(self.egos) + list(self.traffic)
@@ -304,7 +308,8 @@ class World:
             # than park in the crossing path (slow or not); a hard stop (someone standing
             # in its way) is never skipped
             committed = y < -rules.PAST_STOP_M and not v.stop_hard
-            v.stop_gap = min(g, np.inf if committed else max(y, 0.0))
+            v.crosswalk_gap, v.yield_gap = g, (np.inf if committed else max(y, 0.0))
+            v.stop_gap = min(v.crosswalk_gap, v.yield_gap)
 
     def _collide(self, before: list[np.ndarray]) -> None:
         vs = self.road.vehicles
@@ -329,10 +334,15 @@ class World:
             for i in contacts.vehicles_striking:
                 self._crash(vs[i], "vru")
 
-    @staticmethod
-    def _crash(v, kind: str) -> None:
-        if isinstance(v, EgoVehicle) and not v.hit_kind:
-            v.hit_kind = kind
+    def _crash(self, v, kind: str) -> None:
+        if isinstance(v, EgoVehicle):
+            v.hit_kind = v.hit_kind or kind
+        elif not v.crashed:
+            # the impact stops a background vehicle where it is: highway-env lets a wreck
+            # coast on with its steering at zero (it decelerates at -speed), so a crash
+            # between two of them in the junction slid into a third, often the ego
+            v.speed = 0.0
+            self._kin = None
         v.crashed = True
 
     def _end_of_step(self) -> None:
@@ -376,6 +386,11 @@ class World:
             height=np.concatenate([size[:, 2], p_size[:, 2]]),
             ego_rows=tuple(range(len(self.egos))),
         )
+
+    @property
+    def right_of_way_decisions(self) -> frozenset:
+        """The latest right-of-way check's (yielder uid, other uid) pairs."""
+        return self._yields
 
     @property
     def done(self) -> bool:
