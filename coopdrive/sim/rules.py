@@ -175,6 +175,29 @@ def right_of_way(routes, progress: np.ndarray, speed: np.ndarray, position: np.n
     return stop, hard, frozenset(decisions)
 
 
+WATCH_BRAKE = 7.0  # [m/s^2] the braking the per-frame watch plans with (traffic.BRAKE_MAX is 9)
+WATCH_MARGIN_M = 6.0  # [m] how far beyond that braking distance it looks
+
+
+def distance_to_standing(route, progress: float, speed: float, length: float, width: float,
+                         boxes: np.ndarray) -> float:
+    """[m] from a vehicle's front bumper to where it must stop short of the first of
+    ``boxes`` (K, 4, 2) (slow vehicles as they stand) that its route runs into within
+    its braking distance plus ``WATCH_MARGIN_M``; inf if none. The per-frame watch on
+    the egos (World._watch_egos): an ego is a policy that may stop anywhere at any
+    moment, which the 0.5 s right-of-way check sees up to half a second late."""
+    reach = speed * speed / (2 * WATCH_BRAKE) + WATCH_MARGIN_M
+    ds = BLOCK_SAMPLES_M[BLOCK_SAMPLES_M <= reach]
+    m = len(ds)
+    pts, hd = route.pose_at(progress + ds)
+    own = box_corners(pts, hd, np.full(m, length + 2 * BLOCK_MARGIN_M), np.full(m, width))  # (M, 4, 2)
+    k = len(boxes)
+    hit = boxes_overlap(np.repeat(own, k, axis=0), np.tile(boxes, (m, 1, 1))).reshape(m, k).any(axis=1)
+    if not hit.any():
+        return np.inf
+    return float(ds[max(int(np.argmax(hit)) - 1, 0)])
+
+
 def _block_points(routes, progress, length, width, now, a, b) -> np.ndarray:
     """Front-bumper stop points (route arc length [m]) of vehicles ``a[k]`` just before the
     box of ``b[k]`` as it stands: the last place along a's route (every 0.5 m) where its

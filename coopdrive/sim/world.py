@@ -25,6 +25,7 @@ from coopdrive.sim.frames import hw_to_world_heading, hw_to_world_xy
 from coopdrive.sim.lanemap import ground_map, lane_map
 from coopdrive.sim.occluders import check_off_lanes, path_blocked, place_occluders
 from coopdrive.sim.roads import build_layout
+from coopdrive.sim.shapes import box_corners
 from coopdrive.sim.routes import NavCommand, Route, RouteBook
 from coopdrive.sim.traffic import TrafficVehicle, WorldRoad, next_road_of
 from coopdrive.sim.truth import ObjectClass, Occluder, Snapshot
@@ -220,6 +221,7 @@ class World:
         if self.layout.right_of_way and self._frame_count % FRAMES_PER_STEP == 0:
             self._regulate()
         self._stop_gaps()
+        self._watch_egos()
         before = [v.position.copy() for v in self.road.vehicles]
         self.road.act()
         self.road.step(FRAME_DT_S)
@@ -310,6 +312,31 @@ class World:
             committed = y < -rules.PAST_STOP_M and not v.stop_hard
             v.crosswalk_gap, v.yield_gap = g, (np.inf if committed else max(y, 0.0))
             v.stop_gap = min(v.crosswalk_gap, v.yield_gap)
+
+    def _watch_egos(self) -> None:
+        """Every frame, traffic checks that no slow ego stands in its way within braking
+        distance, and brakes hard (``stop_hard``) to stop short of it. The right-of-way
+        check does this for everyone every 0.5 s; egos get it each frame because they
+        follow a policy, not the rules, and can stop anywhere between two checks."""
+        slow = [e for e in self.egos if e.speed < rules.STOPPED_MPS]
+        if not slow or not self.traffic:
+            return
+        e_xy = np.array([e.world_xy for e in slow])
+        e_box = box_corners(e_xy, np.array([e.world_heading for e in slow]),
+                            np.array([e.LENGTH for e in slow]), np.array([e.WIDTH for e in slow]))
+        xy, _ = self._vehicle_kinematics()
+        first = len(self.egos)  # road.vehicles = egos, then traffic
+        for k, v in enumerate(self.traffic):
+            if v.crashed or v.speed < 0.1:
+                continue
+            reach = v.speed ** 2 / (2 * rules.WATCH_BRAKE) + rules.WATCH_MARGIN_M + 0.5 * v.LENGTH + 5.0
+            near = np.hypot(*(e_xy - xy[first + k]).T) < reach
+            if not near.any():
+                continue
+            gap = rules.distance_to_standing(v.itinerary, v.route_progress, float(v.speed), v.LENGTH, v.WIDTH, e_box[near])
+            if np.isfinite(gap):
+                v.stop_gap = min(v.stop_gap, gap)
+                v.stop_hard = True
 
     def _collide(self, before: list[np.ndarray]) -> None:
         vs = self.road.vehicles

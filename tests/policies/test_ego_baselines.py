@@ -104,3 +104,30 @@ def test_presets_build_the_registered_policies_and_reject_unknown_params():
         make_agent("idm-camera", role="ego", overrides=["params.speed_fraction=2"])
     with pytest.raises(ConfigError, match="duplicate_m"):
         V2xParams(duplicate_m=-1.0)
+
+
+def _leader(x: float, v: float = 0.0) -> Obstacles:
+    return constant_velocity([[x, 0.0]], [[v, 0.0]], [0.0], [4.5], [1.8], IdmParams().times)
+
+
+def test_idm_waits_before_a_crosswalk_the_slow_leader_leaves_no_room_behind():
+    keep_clear = np.array([[12.0, 16.0]])  # a crosswalk 12..16 m ahead of the ego's centre
+    # the leader stands just past it: queueing behind it would stop the ego on the crosswalk
+    d = plan_along_path(ROUTE, 6.0, 10.0, 5.0, 2.0, _leader(22.0), IdmParams(), keep_clear=keep_clear)
+    assert d.s[-1] + 2.5 <= 12.0 + 1e-6  # front bumper before the crosswalk
+    # with room for the ego past the crosswalk it queues up behind the leader as usual
+    d = plan_along_path(ROUTE, 6.0, 10.0, 5.0, 2.0, _leader(30.0), IdmParams(), keep_clear=keep_clear)
+    assert d.s[-1] - 2.5 > 16.0
+    # and behind a leader that drives on it does not wait at all
+    d = plan_along_path(ROUTE, 6.0, 10.0, 5.0, 2.0, _leader(22.0, v=8.0), IdmParams(), keep_clear=keep_clear)
+    assert d.s[-1] > 20.0
+
+
+def test_blocks_counts_only_keep_clear_intervals_not_entered_yet():
+    from coopdrive.policies.idm import _blocks
+
+    kc = np.array([[1.0, 5.0], [6.0, 20.0]])  # a crosswalk the front bumper (2.5 m) is on, then the junction
+    standing_on_both = np.array([7.9, 8.0])  # ends at 8 m, slow: its box covers 5.5..10.5
+    assert _blocks(standing_on_both, kc, 5.0) == 1  # the junction only: the crosswalk is entered already
+    assert _blocks(np.array([3.0, 3.0]), kc, 5.0) == 0  # ends on the crosswalk it is on: nothing new
+    assert _blocks(np.array([7.0, 8.0]), kc, 5.0) == 0  # 4 m/s: it is clearing it

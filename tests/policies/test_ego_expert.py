@@ -85,3 +85,55 @@ def test_expert_is_the_envs_expert_and_plans_in_the_action_space():
     assert plan.shape == (6, 2) and plan.dtype == np.float32
     space = env.action_space("ego_0")
     assert space.contains(plan)
+
+
+def _hint_world(junction_roads=(), decisions=frozenset(), egos=()):
+    from types import SimpleNamespace
+
+    return SimpleNamespace(layout=SimpleNamespace(junction_roads=set(junction_roads)),
+                           right_of_way_decisions=decisions, egos=list(egos))
+
+
+def _ego(uid=0, road=("o0", "ir0"), stop_gap=np.inf, crosswalk_gap=np.inf, yield_gap=np.inf):
+    from types import SimpleNamespace
+
+    return SimpleNamespace(uid=uid, lane_index=(*road, 0), stop_gap=min(stop_gap, crosswalk_gap, yield_gap),
+                           crosswalk_gap=crosswalk_gap, yield_gap=yield_gap)
+
+
+def test_expert_leaves_the_exit_crosswalk_to_its_own_predictions():
+    junctions = np.array([[10.0, 30.0]])  # the junction 10..30 m ahead of the ego's centre
+    entry = _ego(crosswalk_gap=3.0)  # people on the crosswalk before the junction: stop there
+    assert Expert._hint(_hint_world(), entry, junctions, 5.0) == 3.0
+    exit_ = _ego(crosswalk_gap=30.0, yield_gap=12.0)  # people on the one after it: the yield point remains
+    assert Expert._hint(_hint_world(), exit_, junctions, 5.0) == 12.0
+    assert Expert._hint(_hint_world(), _ego(crosswalk_gap=30.0), junctions, 5.0) == np.inf
+
+
+def test_expert_in_the_junction_gives_way_only_to_another_ego():
+    inside = ("ir0", "il2")
+    me, other = _ego(uid=0, road=inside, yield_gap=4.0), _ego(uid=1)
+    junctions = np.array([[-5.0, 15.0]])
+    to_traffic = _hint_world([inside], frozenset({(0, 7)}), [me, other])  # uid 7: background traffic
+    assert Expert._hint(to_traffic, me, junctions, 5.0) == np.inf  # clear the junction
+    to_ego = _hint_world([inside], frozenset({(0, 1)}), [me, other])
+    assert Expert._hint(to_ego, me, junctions, 5.0) == 4.0  # the rules made it the one that waits
+
+
+def test_expert_predicts_released_traffic_to_move_off():
+    sc = ScenarioConfig(world=WorldConfig(network="intersection"), traffic=QUIET_TRAFFIC, vrus=NO_PEOPLE,
+                        egos=(EgoConfig(entry="south", maneuver="straight", spawn_s_m=(30.0, 30.0),
+                                        speed_mps=(0.0, 0.0)),))
+    world = World(sc)
+    world.reset(0)
+    car = world.add_traffic(world.layout.entries["west"], "straight", 80.0, 0.0)
+    snap = world.snapshot()
+    row = snap.ego_rows[0]
+    expert = Expert()
+    moves = lambda ob: float(np.hypot(*(ob.future[0, -1] - ob.position[0])))  # noqa: E731
+    car.stop_gap = np.inf  # nothing holds it: it pulls away from standing
+    ob = expert.predict(world, snap, row, snap.position[row], float(snap.heading[row]))
+    assert moves(ob) > 10.0  # [m] in the 5 s horizon
+    car.stop_gap = 2.0  # held at its yield point
+    ob = expert.predict(world, snap, row, snap.position[row], float(snap.heading[row]))
+    assert moves(ob) < 2.5

@@ -99,3 +99,83 @@ def test_pedestrian_waits_for_a_car_standing_across_its_crosswalk():
     s0 = world.vrus.s.copy()
     world.step(controls=[(0.0, 0.0)])
     assert (world.vrus.s[world.vrus.phase == 2] > s0[world.vrus.phase == 2]).all()
+
+
+def _max_offset_in_left_turn(world) -> float:
+    truck = world.add_traffic(("o3", "ir3", 0), "left", s_m=80.0, speed_mps=8.0, truck=True)
+    worst = 0.0
+    for _ in range(16):
+        world.step(controls=[(0.0, 0.0)])
+        if truck.lane_index[:2] in world.layout.junction_roads:
+            worst = max(worst, abs(truck.lane_lat))
+    assert truck.route_k >= 2, "the truck did not get through its turn"
+    return worst
+
+
+def test_a_truck_turns_inside_its_lane(monkeypatch):
+    from coopdrive.sim import traffic
+
+    assert _max_offset_in_left_turn(_alone()) < 1.0  # [m] off its lane centre at worst
+    # with highway-env's half-length axle distance (5 m for a 10 m truck) it swept wide
+    monkeypatch.setattr(traffic, "MAX_HALF_WHEELBASE_M", 100.0)
+    assert _max_offset_in_left_turn(_alone()) > 1.2
+
+
+def test_a_wreck_stops_where_it_crashed():
+    world = _alone()
+    a = world.add_traffic(("o0", "ir0", 0), "straight", s_m=90.0, speed_mps=9.0)
+    b = world.add_traffic(("o3", "ir3", 0), "straight", s_m=92.0, speed_mps=9.0)
+    for v in (a, b):  # both ignore the rules: they meet in the junction
+        v.stop_gap = np.inf
+    rules_off = world._regulate, world._stop_gaps, world._watch_egos
+    world._regulate = world._stop_gaps = world._watch_egos = lambda: None
+    for _ in range(8):
+        world.step(controls=[(0.0, 0.0)])
+        if a.crashed:
+            break
+    world._regulate, world._stop_gaps, world._watch_egos = rules_off
+    assert a.crashed and b.crashed
+    assert a.speed == 0.0 and b.speed == 0.0  # not coasting on, steering at zero, into a third
+    where = a.position.copy()
+    world.step(controls=[(0.0, 0.0)])
+    assert np.allclose(a.position, where)
+
+
+def test_traffic_does_not_queue_onto_the_crosswalk_behind_a_slow_leader():
+    world = _alone()
+    # the ego stands just inside the junction, south to north; a car follows it from behind
+    _ego_standing_at(world, ("ir0", "il2", 0), 3.0)
+    car = world.add_traffic(("o0", "ir0", 0), "straight", s_m=70.0, speed_mps=8.0)
+    entry = world.route_crosswalks(car.itinerary)[0, 1]
+    for _ in range(16):
+        world.step(controls=[(0.0, 0.0)])
+    front = car.route_progress + car.LENGTH / 2
+    assert car.speed < 0.1 and front <= entry - rules.CROSSWALK_MARGIN_M + 0.3, \
+        "the follower stands on the crosswalk behind the car in the junction"
+    assert front > entry - 8.0  # it did come up to the line
+
+
+def test_distance_to_standing_finds_the_box_in_the_way():
+    world = _alone()
+    car = world.add_traffic(("o0", "ir0", 0), "straight", s_m=60.0, speed_mps=8.0)
+    ahead, h = car.itinerary.pose_at(np.array([car.route_progress + 15.0]))
+    box = box_corners(ahead, h, np.array([5.0]), np.array([2.0]))
+    gap = rules.distance_to_standing(car.itinerary, car.route_progress, 8.0, car.LENGTH, car.WIDTH, box)
+    # centres 15 m apart, two 5 m cars, 0.5 m margin: the front bumper can move ~9.5 m
+    assert 9.0 <= gap <= 10.0
+    side = box_corners(ahead + np.array([[6.0, 0.0]]), h, np.array([5.0]), np.array([2.0]))  # beside the path
+    assert rules.distance_to_standing(car.itinerary, car.route_progress, 8.0, car.LENGTH, car.WIDTH, side) == np.inf
+    # beyond braking distance + margin at 2 m/s it is not looked at yet
+    assert rules.distance_to_standing(car.itinerary, car.route_progress, 2.0, car.LENGTH, car.WIDTH, box) == np.inf
+
+
+def test_traffic_watches_an_ego_that_stops_between_two_right_of_way_checks():
+    world = _alone()
+    world.step(controls=[(0.0, 0.0)])
+    car = world.add_traffic(("o3", "ir3", 0), "straight", s_m=96.0, speed_mps=9.0)  # ~10 m from the ego box
+    _ego_standing_at(world, ("ir0", "il2", 0), 10.0)  # appears in the junction, in the car's way
+    world._kin = None
+    world._stop_gaps()
+    assert not car.stop_hard  # the rules have not looked since
+    world._watch_egos()
+    assert car.stop_hard and np.isfinite(car.stop_gap)
