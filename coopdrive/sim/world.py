@@ -33,6 +33,7 @@ from coopdrive.sim.vrus import VruPopulation
 
 SPAWN_CLEARANCE_M = 15.0  # [m] a new vehicle needs this much room to everyone else (highway-env: 15)
 SPAWN_S_M = 5.0  # [m] where new vehicles enter along their entry lane (highway-env: 5 + N(0, 1))
+WATCH_CROSSING_DEG = 30.0  # [deg] an ego heading this far off a vehicle's heading crosses its path
 LEAVE_MARGIN_LENGTHS = 4.0  # vehicles this many lengths before their route's end leave (highway-env: 4)
 
 
@@ -314,26 +315,32 @@ class World:
             v.stop_gap = min(v.crosswalk_gap, v.yield_gap)
 
     def _watch_egos(self) -> None:
-        """Every frame, traffic checks that no slow ego stands in its way within braking
-        distance, and brakes hard (``stop_hard``) to stop short of it. The right-of-way
-        check does this for everyone every 0.5 s; egos get it each frame because they
-        follow a policy, not the rules, and can stop anywhere between two checks."""
-        slow = [e for e in self.egos if e.speed < rules.STOPPED_MPS]
-        if not slow or not self.traffic:
+        """Every frame, traffic checks that no ego stands in its way within braking
+        distance, and brakes hard (``stop_hard``) to stop short of it, or does not move
+        off into it. The right-of-way check does this for everyone every 0.5 s; egos get it
+        each frame because they follow a policy, not the rules, and can stop anywhere
+        between two checks. Watched: slow egos, and egos crossing its path at any speed
+        (a following one is IDM's business)."""
+        if not self.egos or not self.traffic:
             return
-        e_xy = np.array([e.world_xy for e in slow])
-        e_box = box_corners(e_xy, np.array([e.world_heading for e in slow]),
-                            np.array([e.LENGTH for e in slow]), np.array([e.WIDTH for e in slow]))
+        e_xy = np.array([e.world_xy for e in self.egos])
+        e_head = np.array([e.world_heading for e in self.egos])
+        e_slow = np.array([e.speed < rules.STOPPED_MPS for e in self.egos])
+        e_box = box_corners(e_xy, e_head, np.array([e.LENGTH for e in self.egos]),
+                            np.array([e.WIDTH for e in self.egos]))
         xy, _ = self._vehicle_kinematics()
+        heading = hw_to_world_heading(np.array([v.heading for v in self.traffic]))
         first = len(self.egos)  # road.vehicles = egos, then traffic
         for k, v in enumerate(self.traffic):
-            if v.crashed or v.speed < 0.1:
+            if v.crashed:
                 continue
-            reach = v.speed ** 2 / (2 * rules.WATCH_BRAKE) + rules.WATCH_MARGIN_M + 0.5 * v.LENGTH + 5.0
-            near = np.hypot(*(e_xy - xy[first + k]).T) < reach
+            speed = max(float(v.speed), 0.0)
+            reach = speed ** 2 / (2 * rules.WATCH_BRAKE) + rules.WATCH_MARGIN_M + 0.5 * v.LENGTH + 5.0
+            crossing = np.abs(np.angle(np.exp(1j * (e_head - heading[k])))) > np.deg2rad(WATCH_CROSSING_DEG)
+            near = (np.hypot(*(e_xy - xy[first + k]).T) < reach) & (e_slow | crossing)
             if not near.any():
                 continue
-            gap = rules.distance_to_standing(v.itinerary, v.route_progress, float(v.speed), v.LENGTH, v.WIDTH, e_box[near])
+            gap = rules.distance_to_standing(v.itinerary, v.route_progress, speed, v.LENGTH, v.WIDTH, e_box[near])
             if np.isfinite(gap):
                 v.stop_gap = min(v.stop_gap, gap)
                 v.stop_hard = True

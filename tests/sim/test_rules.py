@@ -179,3 +179,31 @@ def test_traffic_watches_an_ego_that_stops_between_two_right_of_way_checks():
     assert not car.stop_hard  # the rules have not looked since
     world._watch_egos()
     assert car.stop_hard and np.isfinite(car.stop_gap)
+
+
+def test_traffic_does_not_move_off_into_an_ego_crossing_in_front_of_it():
+    world = _alone()
+    world.step(controls=[(0.0, 0.0)])
+    car = world.add_traffic(world.layout.entries["west"], "straight", s_m=90.0, speed_mps=0.0)
+    lane = world.layout.lane(("ir1", "il3", 0))  # standing in the junction, west to east
+    car.position[:] = lane.position(6.0, 0.0)
+    car.heading = lane.heading_at(6.0)
+    car.on_state_update()
+    ego = _ego_standing_at(world, ("ir0", "il2", 0), 10.0)  # crossing 2.5 m in front of it ...
+    ego.speed = 4.0  # ... at speed: not "standing", but right in front of it
+    world._kin = None
+    world._stop_gaps()
+    world._watch_egos()
+    assert car.stop_hard and car.stop_gap < 10.0
+
+
+def test_traffic_following_an_ego_is_left_to_idm():
+    world = _alone()
+    world.step(controls=[(0.0, 0.0)])
+    ego = _ego_standing_at(world, ("o0", "ir0", 0), 70.0)
+    ego.speed = 8.0  # driving ahead of the car on its lane
+    car = world.add_traffic(("o0", "ir0", 0), "straight", s_m=60.0, speed_mps=8.0)
+    world._kin = None
+    world._stop_gaps()
+    world._watch_egos()
+    assert not car.stop_hard
