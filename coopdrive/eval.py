@@ -76,15 +76,15 @@ def t_interval(x: Sequence[float], confidence: float = CONFIDENCE) -> tuple[floa
     return m, m - half, m + half
 
 
-def summarize(records: list[dict], rsu_names: Sequence[str]) -> dict:
-    """Rates (with Wilson intervals) and means (with t intervals) over episode records."""
+def summarize(records: list[dict], rsu_names: Sequence[str], means: Sequence[str] = MEANS) -> dict:
+    """Rates (with Wilson intervals) and ``means`` (with t intervals) over episode records."""
     n = len(records)
     out: dict = {"episodes": n}
     for key in RATES:
         k = int(sum(bool(r[key]) for r in records))
         lo, hi = wilson(k, n)
         out[key] = {"rate": k / n if n else math.nan, "count": k, "low": lo, "high": hi}
-    for key in MEANS:
+    for key in means:
         m, lo, hi = t_interval([r[key] for r in records])
         out[key] = {"mean": m, "low": lo, "high": hi}
     out["bytes_per_s"] = {}

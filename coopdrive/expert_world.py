@@ -20,7 +20,7 @@ from typing import Sequence
 
 import numpy as np
 
-from coopdrive.eval import CONVENTIONS, t_interval, wilson
+from coopdrive.eval import CONVENTIONS, RATES, summarize
 from coopdrive.policies.expert import Expert
 from coopdrive.policies.idm import PLAN_STEPS
 from coopdrive.rewards import at_fault
@@ -29,8 +29,7 @@ from coopdrive.sim.config import STEP_DT_S
 from coopdrive.sim.ego import ARRIVED_MARGIN_M
 from coopdrive.sim.world import World
 
-RATES = ("collision", "at_fault", "off_road", "arrived")
-MEANS = ("route_completion", "progress_m", "time_s")
+MEANS = ("route_completion", "progress_m", "time_s")  # the means the bare world gives
 
 
 def world_seed(seed: int) -> int:
@@ -119,16 +118,6 @@ def evaluate_expert_world(scenario: str, episodes: int, seed: int = 0, *, overri
 
         with mp.get_context("spawn").Pool(workers, initializer=_init_worker, initargs=(scenario, overrides)) as pool:
             records = list(tqdm(pool.imap(_episode, jobs), **bar))
-    n = len(records)
-    out: dict = {"scenario": scenario, "ego": "expert", "rsu": "(world only)", "episodes": n,
-                 "seeds": {"first": seed, "count": episodes, "list": seeds}, "overrides": list(overrides),
-                 "conventions": CONVENTIONS}
-    for key in RATES:
-        k = int(sum(bool(r[key]) for r in records))
-        lo, hi = wilson(k, n)
-        out[key] = {"rate": k / n, "count": k, "low": lo, "high": hi}
-    for key in MEANS:
-        m, lo, hi = t_interval([r[key] for r in records])
-        out[key] = {"mean": m, "low": lo, "high": hi}
-    out["records"] = records
-    return out
+    return {"scenario": scenario, "ego": "expert", "rsu": "(world only)",
+            "seeds": {"first": seed, "count": episodes, "list": seeds}, "overrides": list(overrides),
+            "conventions": CONVENTIONS, **summarize(records, (), means=MEANS), "records": records}

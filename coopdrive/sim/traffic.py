@@ -28,6 +28,7 @@ from highway_env.vehicle.behavior import IDMVehicle
 
 from coopdrive.sim.config import TrafficConfig
 from coopdrive.sim.routes import Route
+from coopdrive.sim.rules import CROSSWALK_MARGIN_M, STOPPED_MPS
 
 LaneIndex = tuple[str, str, int]
 
@@ -36,8 +37,7 @@ OFF_NETWORK_M = 3.0  # [m] beyond this distance from every candidate lane, searc
 SHORT_SUCCESSOR_M = 10.0  # [m] vehicles this far into a successor lane off the route still count as ahead
 NEIGHBOUR_LATERAL_M = 1.0  # [m] highway-env's on_lane margin for neighbour search
 STOP_JAM_M = 1.0  # [m] IDM jam distance to a stop line (front bumper to line)
-QUEUE_MPS = 3.0  # [m/s] a leader slower than this may stop where it is: leave the area behind it clear
-CROSSWALK_MARGIN_M = 1.0  # [m] stop line before a keep-clear interval (rules.CROSSWALK_MARGIN_M)
+QUEUE_MPS = STOPPED_MPS  # [m/s] a leader slower than this may stop where it is: leave the area behind it clear
 BRAKE_MAX = 9.0  # [m/s^2] physical braking limit (dry road), used when IDM's ACC_MAX is not enough
 ROUTE_END = ("<end>", "<end>")  # marker: the route ends on the lane searched
 # [m] centre-to-axle distance of the bicycle model. highway-env uses half the length,
