@@ -70,12 +70,11 @@ class Expert:
         ego_route = rotate(pts - xy, -heading)
         obstacles = self.predict(world, snap, row, xy, heading)
         ego = world.egos[i]
-        crosswalks = world.route_crosswalks(route)[:, 1:] - s0  # (C, 2) [m] ahead of the ego
         junctions = np.array([(m.s_start, m.s_end) for m in route.maneuvers]).reshape(-1, 2) - s0
         hint = self._hint(world, ego, junctions, float(snap.length[row])) if self.params.rule_hints else np.inf
         self.last = plan_along_path(ego_route, float(snap.speed[row]), world.scenario.world.speed_limit_mps,
                                     float(snap.length[row]), float(snap.width[row]), obstacles, self.params, hint,
-                                    keep_clear=np.vstack([crosswalks, junctions]))
+                                    keep_clear=world.keep_clear(route) - s0)
         return self.last.plan
 
     @staticmethod
@@ -84,9 +83,9 @@ class Expert:
 
         Inside the junction none but for another ego: the rules' "stop here" (a slow
         vehicle past its stop point) would leave it standing in the crossing traffic's
-        way; it clears the junction instead. Before the junction, a crosswalk stop on the far side of it
-        (people on the exit's crosswalk) is left to the expert's own predictions of those
-        people: the rules would hold it at the junction until the crosswalk is empty,
+        way; it clears the junction instead. Before the junction, a crosswalk stop on the
+        far side of it (people on the exit's crosswalk) is left to the expert's own
+        predictions of those people: the rules would hold it at the junction until the crosswalk is empty,
         which with a steady stream of walkers is most of an episode, while the planner
         goes when they will have crossed by the time it gets there and never stops in
         the junction to wait for them (``keep_clear``)."""

@@ -77,6 +77,14 @@ class World:
         """(K, 3) crosswalks along a route: (crosswalk id, entry s [m], exit s [m])."""
         return self.routes.crosswalks(route.lanes[0], route.destination)
 
+    def keep_clear(self, route: Route) -> np.ndarray:
+        """(K, 2) route arc lengths [m] of the crosswalks and junctions along a route, in
+        order: where a vehicle must not stop ("don't block the box")."""
+        crosswalks = self.route_crosswalks(route)[:, 1:].reshape(-1, 2)
+        junctions = np.array([(m.s_start, m.s_end) for m in route.maneuvers]).reshape(-1, 2)
+        keep = np.vstack([crosswalks, junctions])
+        return keep[np.argsort(keep[:, 0])]
+
     def _new_uid(self) -> int:
         self._uid += 1
         return self._uid - 1
@@ -161,10 +169,7 @@ class World:
         v = TrafficVehicle(self.road, position, lane.heading_at(s), speed_mps, lane_index,
                            self.routes.route(lane_index, destination), tc, size, desired, uid=self._new_uid())
         v.cw_key = (lane_index, destination)
-        crosswalks = self.routes.crosswalks(lane_index, destination)[:, 1:]
-        junctions = np.array([(m.s_start, m.s_end) for m in v.itinerary.maneuvers]).reshape(-1, 2)
-        keep = np.vstack([crosswalks.reshape(-1, 2), junctions])
-        v.keep_clear = keep[np.argsort(keep[:, 0])]
+        v.keep_clear = self.keep_clear(v.itinerary)
         v.randomize_behavior()
         self.traffic.append(v)
         self.road.vehicles = list(self.egos) + list(self.traffic)
@@ -331,16 +336,18 @@ class World:
         xy, _ = self._vehicle_kinematics()
         heading = hw_to_world_heading(np.array([v.heading for v in self.traffic]))
         first = len(self.egos)  # road.vehicles = egos, then traffic
-        for k, v in enumerate(self.traffic):
+        speed = np.maximum([float(v.speed) for v in self.traffic], 0.0)  # (T,)
+        length = np.array([v.LENGTH for v in self.traffic])
+        reach = speed ** 2 / (2 * rules.WATCH_BRAKE) + rules.WATCH_MARGIN_M + 0.5 * length + 5.0
+        crossing = np.abs(np.angle(np.exp(1j * (e_head[None] - heading[:, None])))) > np.deg2rad(WATCH_CROSSING_DEG)
+        dist = np.hypot(*(e_xy[None] - xy[first:, None]).transpose(2, 0, 1))  # (T, E)
+        watched = (dist < reach[:, None]) & (e_slow[None] | crossing)  # (T, E): the only pairs worth a path test
+        for k in np.flatnonzero(watched.any(axis=1)):
+            v = self.traffic[k]
             if v.crashed:
                 continue
-            speed = max(float(v.speed), 0.0)
-            reach = speed ** 2 / (2 * rules.WATCH_BRAKE) + rules.WATCH_MARGIN_M + 0.5 * v.LENGTH + 5.0
-            crossing = np.abs(np.angle(np.exp(1j * (e_head - heading[k])))) > np.deg2rad(WATCH_CROSSING_DEG)
-            near = (np.hypot(*(e_xy - xy[first + k]).T) < reach) & (e_slow | crossing)
-            if not near.any():
-                continue
-            gap = rules.distance_to_standing(v.itinerary, v.route_progress, speed, v.LENGTH, v.WIDTH, e_box[near])
+            gap = rules.distance_to_standing(v.itinerary, v.route_progress, float(speed[k]), v.LENGTH, v.WIDTH,
+                                             e_box[watched[k]])
             if np.isfinite(gap):
                 v.stop_gap = min(v.stop_gap, gap)
                 v.stop_hard = True
