@@ -245,3 +245,39 @@ def points_in_polygon(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
     dy = np.where(straddles, b[..., 1] - a[..., 1], 1.0)
     x_cross = a[..., 0] + (y - a[..., 1]) * (b[..., 0] - a[..., 0]) / dy
     return ((straddles & (x < x_cross)).sum(-1) % 2) == 1
+
+
+# --------------------------------------------------------------------------- speed along a path
+CURVATURE_BASE_M = 4.0  # [m] arc over which a polyline's heading change gives its curvature
+STRAIGHT_MPS = 1e3  # [m/s] a bend allowing this or more is no bend (reported as inf)
+
+
+def curve_speeds(points: np.ndarray, lat_accel: float, decel: float) -> np.ndarray:
+    """(P,) [m/s] the highest speed at each point of a polyline (P, 2) from which a
+    driver braking at ``decel`` [m/s^2] takes every bend ahead with a lateral
+    acceleration ``v^2 * curvature`` of at most ``lat_accel`` [m/s^2]; inf where
+    nothing ahead bends.
+
+    Curvature is the heading change over ``CURVATURE_BASE_M`` of arc (robust to the
+    polyline's sampling); the anticipation is the usual braking envelope
+    ``v(s) = min over s' >= s of sqrt(v_bend(s')^2 + 2 decel (s' - s))``.
+    """
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    step = np.hypot(*np.diff(pts, axis=0).T)
+    s_all = np.concatenate([[0.0], np.cumsum(step)])
+    keep = np.concatenate([[True], step > 1e-6])  # repeated points (a clipped route end) have no heading
+    s, pts = s_all[keep], pts[keep]
+    if len(pts) < 3:
+        return np.full(len(s_all), np.inf)
+    seg = np.diff(pts, axis=0)
+    head = np.unwrap(np.arctan2(seg[:, 1], seg[:, 0]))  # (P-1,) of each segment, at its middle
+    mid = 0.5 * (s[:-1] + s[1:])
+    half = 0.5 * CURVATURE_BASE_M
+    lo, hi = np.maximum(s - half, mid[0]), np.minimum(s + half, mid[-1])
+    kappa = np.abs(np.interp(hi, mid, head) - np.interp(lo, mid, head)) / np.maximum(hi - lo, 1e-6)
+    bend = np.sqrt(lat_accel / np.maximum(kappa, 1e-9))  # (P,) the speed each point allows itself
+    ahead = s[None, :] - s[:, None]  # (P, P) [m] from point i to point j
+    envelope = np.where(ahead >= 0.0, np.sqrt(bend[None, :] ** 2 + 2.0 * decel * np.maximum(ahead, 0.0)), np.inf)
+    allowed = np.interp(s_all, s, np.minimum(envelope.min(axis=1), STRAIGHT_MPS))
+    allowed[allowed >= STRAIGHT_MPS] = np.inf
+    return allowed

@@ -31,6 +31,7 @@ from coopdrive.sim.vrus import Phase
 
 ROUTE_POINTS = 40  # [1] route points ahead handed to the planner
 ROUTE_SPACING_M = 2.5  # [m] between them (100 m ahead, as EgoContext.route)
+RETURN_M = 15.0  # [m] of travel over which a predicted vehicle's pose offset from its route fades out
 
 
 @dataclass(frozen=True)
@@ -148,14 +149,17 @@ class Expert:
                 s = s_now + v0 * times + 0.5 * a * tc ** 2 + a * tc * (times - tc)
             else:
                 s = s_now + v0 * times  # (T,)
+            s = _slowed_for_bends(route, s_now, s, times)
             if np.isfinite(gap) and traffic:  # traffic obeys its stop point
                 s = np.minimum(s, s_now + max(gap, 0.0))
             pts, h = route.pose_at(np.minimum(s, route.length))
-            # the route's centreline is where the vehicle will be; keep its lateral offset now
-            off = snap.position[r] - route.pose_at(np.array([s_now]))[0][0]
-            fade = np.clip(1.0 - times / 2.0, 0.0, 1.0)[:, None]
-            future[k] = pts + off[None] * fade
-            future_h[k] = h
+            # the route's centreline is where the vehicle will be; it gets there from its pose
+            # now (lateral offset, and a long vehicle's yaw off the tangent in a turn) over
+            # RETURN_M of travel: one standing still stays exactly as it stands
+            here, h_here = route.pose_at(np.array([s_now]))
+            fade = np.clip(1.0 - (s - s_now) / RETURN_M, 0.0, 1.0)
+            future[k] = pts + (snap.position[r] - here[0])[None] * fade[:, None]
+            future_h[k] = h + wrap_angle(snap.heading[r] - h_here[0]) * fade
 
     @staticmethod
     def _along_walkways(world, snap, others, times, future, future_h) -> None:
@@ -182,6 +186,18 @@ class Expert:
             k = index.get(first + j)
             if k is not None and vr.phase[j] != Phase.STRUCK:  # struck VRUs stand where they are
                 future[k], future_h[k] = xy[j], h[j]
+
+
+def _slowed_for_bends(route, s_now: float, s: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """(T,) [m] arc lengths ``s`` at ``times`` of a vehicle moving along ``route``, slowed
+    wherever they would take a bend faster than the route's curve speed (traffic's model)."""
+    out = np.empty_like(s)
+    here, s_prev, t_prev = s_now, s_now, 0.0
+    for k, (sk, t) in enumerate(zip(s.tolist(), times.tolist())):
+        dt = t - t_prev
+        here += min(sk - s_prev, route.curve_speed(here) * dt)
+        out[k], s_prev, t_prev = here, sk, t
+    return out
 
 
 def _template_pose(vr, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

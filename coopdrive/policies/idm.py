@@ -9,7 +9,8 @@ planner quality.
 How a plan is made (every 0.5 s, in the ego frame, x forward, y left):
 
 1. the path is the route centreline ahead (:class:`Path`); the ego drives along it and
-   returns to it from a lateral offset within ``RETURN_S``;
+   returns to it from a lateral offset within ``RETURN_S`` (and no less than
+   ``RETURN_MIN_M`` of travel: creeping, a 2 s return would be a sideways lurch);
 2. conflict zones: for every road user, the first place along the path where the
    ego's (enlarged) box would meet that user's predicted boxes at any time of the
    horizon gives a stop line in front of it;
@@ -31,22 +32,26 @@ from dataclasses import dataclass
 import numpy as np
 
 from coopdrive.config import check
-from coopdrive.geometry import box_corners, paired_boxes_overlap
+from coopdrive.geometry import box_corners, curve_speeds, paired_boxes_overlap
 
 PLAN_STEPS = 6  # [1] waypoints per plan
 PLAN_DT_S = 0.5  # [s] between waypoints
 CHECK_DT_S = 0.25  # [s] resolution of the predictions and of the time-space check
 IDM_DT_S = 0.05  # [s] integration step of the IDM rollouts
 RETURN_S = 2.0  # [s] time to come back to the centreline from a lateral offset
+RETURN_MIN_M = 8.0  # [m] but over at least this much travel
 LEADER_RANGE_M = 60.0  # [m] road users farther along the path are not leaders
 ZONE_SEARCH_M = 60.0  # [m] conflict zones are searched this far along the path
 ZONE_STEP_M = 1.0  # [m] spacing of the path samples of that search
 STOP_JAM_M = 1.0  # [m] IDM jam distance in front of a stop line (front bumper to line)
 FOLLOWER_DEG = 60.0  # [deg] users behind the ego heading within this of its heading follow it
+LEADER_COS = float(np.cos(np.deg2rad(60.0)))  # users ahead heading within 60 deg of the path lead it
 MAX_ZONES = 4  # [1] stop proposals for the nearest conflict zones only
 CLEARING_MPS = 3.0  # [m/s] a rollout ending slower than this on a keep-clear interval blocks it
 QUEUE_MPS = 3.0  # [m/s] a leader slower than this may stop where it is (sim.traffic.QUEUE_MPS)
 MOVED_M = 0.3  # [m] a rollout this far from where the ego stands has moved (its conflicts are its own)
+BEND_GRID_M = 0.5  # [m] spacing of the bend speed table along the path
+BESIDE_CLEARANCE_M = 0.3  # [m] room kept to a walker waiting beside the ego (sim.vrus.VEHICLE_CLEARANCE_M)
 
 
 @dataclass(frozen=True)
@@ -66,12 +71,14 @@ class IdmParams:
     vru_pad_m: float = 0.75  # [m] extra room around pedestrians and cyclists
     corridor_m: float = 1.6  # [m] half-width of the corridor in which a road user is a leader
     speed_fractions: tuple[float, ...] = (1.0, 0.6, 0.3)  # [1] target speeds of the free proposals
+    bend_lat_accel: float = 3.0  # [m/s^2] lateral acceleration it takes bends with (sim.routes.TURN_LAT_ACCEL)
+    bend_decel: float = 2.0  # [m/s^2] how early it slows for them (sim.routes.TURN_DECEL)
 
     def __post_init__(self) -> None:
         check(0.0 < self.cruise_fraction <= 1.5, "cruise_fraction", self.cruise_fraction, "0 < f <= 1.5")
         for name in ("time_gap_s", "jam_m", "margin_lon_m", "margin_lat_m", "time_buffer_s", "vru_pad_m"):
             check(getattr(self, name) >= 0, name, getattr(self, name), ">= 0")
-        for name in ("accel", "comfort_decel", "max_decel", "corridor_m"):
+        for name in ("accel", "comfort_decel", "max_decel", "corridor_m", "bend_lat_accel", "bend_decel"):
             check(getattr(self, name) > 0, name, getattr(self, name), "> 0")
         check(self.max_decel >= self.comfort_decel, "max_decel", self.max_decel, ">= comfort_decel")
         check(PLAN_STEPS * PLAN_DT_S <= self.horizon_s <= 10.0, "horizon_s", self.horizon_s, "3..10 s")
@@ -169,28 +176,42 @@ class Path:
         return s, np.sign(cross) * d[rows, j]
 
 
-def _ego_boxes(path: Path, s: np.ndarray, length: float, width: float, p: IdmParams) -> np.ndarray:
-    """(..., 4, 2) the ego's enlarged boxes with its centre at path arc lengths ``s``."""
+def _ego_boxes(path: Path, s: np.ndarray, length: float, width: float, p: IdmParams,
+               bare: bool = False) -> np.ndarray:
+    """(..., 4, 2) the ego's enlarged boxes (``bare``: its own size) with its centre at
+    path arc lengths ``s``."""
+    lon, lat = (0.0, 0.0) if bare else (p.margin_lon_m, p.margin_lat_m)
     # the margin goes in front only: what crosses behind the rear bumper is not in the way
-    xy, h = path.pose_at(np.asarray(s, dtype=np.float64) + 0.5 * p.margin_lon_m)
-    flat = box_corners(xy.reshape(-1, 2), h.reshape(-1), np.full(h.size, length + p.margin_lon_m),
-                       np.full(h.size, width + 2 * p.margin_lat_m))
+    xy, h = path.pose_at(np.asarray(s, dtype=np.float64) + 0.5 * lon)
+    flat = box_corners(xy.reshape(-1, 2), h.reshape(-1), np.full(h.size, length + lon), np.full(h.size, width + 2 * lat))
     return flat.reshape(*np.shape(s), 4, 2)
 
 
-def _obstacle_boxes(ob: Obstacles, p: IdmParams) -> np.ndarray:
-    """(K, T, 4, 2) predicted boxes; pedestrians and cyclists get ``vru_pad_m`` more room
-    all round (they change course and pace). Timing slack is the time-space check's
-    (``time_buffer_s``), along the predicted paths, so curves stay curves."""
+def _obstacle_boxes(ob: Obstacles, p: IdmParams, vru_pad_m: float | None = None) -> np.ndarray:
+    """(K, T, 4, 2) predicted boxes; pedestrians and cyclists get ``vru_pad_m`` (default
+    the params') more room all round (they change course and pace). Timing slack is the
+    time-space check's (``time_buffer_s``), along the predicted paths, so curves stay curves."""
     k, t = ob.future.shape[:2]
     if k == 0:
         return np.zeros((0, t, 4, 2))
-    pad = np.where(ob.vulnerable, p.vru_pad_m, 0.0)[:, None]  # (K, 1)
+    pad = np.where(ob.vulnerable, p.vru_pad_m if vru_pad_m is None else vru_pad_m, 0.0)[:, None]  # (K, 1)
     length = np.broadcast_to(ob.length[:, None] + 2 * pad, (k, t))
     width = np.broadcast_to(ob.width[:, None] + 2 * pad, (k, t))
     corners = box_corners(ob.future.reshape(-1, 2), ob.future_heading.reshape(-1), length.reshape(-1),
                           width.reshape(-1))
     return corners.reshape(k, t, 4, 2)
+
+
+def _beside(path: Path, ob: Obstacles, boxes: np.ndarray, length: float, width: float, p: IdmParams) -> np.ndarray:
+    """(K,) bool: pedestrians and cyclists already inside the ego's safety envelope (its
+    margins plus their pad) where it stands. They wait beside it (the world's people do
+    not step into a vehicle's box): checked with the margins, every move, standing still
+    included, would conflict with them, and ego and walker would wait for each other for
+    good. The check uses the bare boxes for them (plus ``BESIDE_CLEARANCE_M``)."""
+    if not len(ob):
+        return np.zeros(0, dtype=bool)
+    here = _ego_boxes(path, np.zeros(1), length, width, p)  # (1, 4, 2)
+    return ob.vulnerable & paired_boxes_overlap(np.repeat(here, len(ob), axis=0), boxes[:, 0])
 
 
 def _relevant(ob: Obstacles, length: float, width: float) -> np.ndarray:
@@ -211,7 +232,9 @@ def _leader(path: Path, ob: Obstacles, length: float, p: IdmParams) -> tuple[flo
     dh = ob.heading - h
     half = 0.5 * (ob.width * np.abs(np.cos(dh)) + ob.length * np.abs(np.sin(dh)))
     along_len = 0.5 * (ob.length * np.abs(np.cos(dh)) + ob.width * np.abs(np.sin(dh)))
-    inside = (s > 0.0) & (s < LEADER_RANGE_M) & (np.abs(lat) < p.corridor_m + half)
+    # heading its way: one crossing or coming the other way is a conflict zone, not a leader (a
+    # walker waiting beside the bumper, a car turning into the opposite lane would hold it for good)
+    inside = (s > 0.0) & (s < LEADER_RANGE_M) & (np.abs(lat) < p.corridor_m + half) & (np.cos(dh) > LEADER_COS)
     if not inside.any():
         return np.inf, 0.0
     gap = s - 0.5 * length - along_len
@@ -242,11 +265,18 @@ def _conflict_zones(path: Path, boxes: np.ndarray, length: float, width: float, 
     return out
 
 
+def _bend_table(path: "Path", p: IdmParams) -> list[float]:
+    """[m/s] the bend speed limit every BEND_GRID_M along the path from the ego (inf on
+    straights): the rollouts' target speed never exceeds it."""
+    pts, _ = path.pose_at(np.arange(0.0, path.s[-1] + BEND_GRID_M, BEND_GRID_M))
+    return curve_speeds(pts, p.bend_lat_accel, p.bend_decel).tolist()
+
+
 def _rollout(v0: float, target: float, gap: float, v_lead: float, stop_gap: float, p: IdmParams,
-             t_end: float, jam: float) -> tuple[np.ndarray, np.ndarray]:
+             t_end: float, jam: float, bends: list[float] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Arc length [m] and speed [m/s] at every CHECK_DT_S up to ``t_end`` of an IDM driver
-    toward ``target`` behind a leader (gap, v_lead) and a standing obstacle ``stop_gap``
-    metres ahead of the front bumper."""
+    toward ``target`` (capped by the ``bends`` table) behind a leader (gap, v_lead) and a
+    standing obstacle ``stop_gap`` metres ahead of the front bumper."""
     n_sub = int(round(CHECK_DT_S / IDM_DT_S))
     steps = int(round(t_end / CHECK_DT_S))
     s, v = 0.0, max(v0, 0.0)
@@ -254,7 +284,8 @@ def _rollout(v0: float, target: float, gap: float, v_lead: float, stop_gap: floa
     b = np.sqrt(p.accel * p.comfort_decel)
     for k in range(steps):
         for _ in range(n_sub):
-            a = p.accel * (1.0 - (v / max(target, 0.1)) ** 4) if target > 0 else -p.comfort_decel
+            v0_here = target if bends is None else min(target, bends[min(int(s / BEND_GRID_M), len(bends) - 1)])
+            a = p.accel * (1.0 - (v / max(v0_here, 0.1)) ** 4) if target > 0 else -p.comfort_decel
             for g, vl, j in ((gap - s + v_lead * k * CHECK_DT_S, v_lead, jam), (stop_gap - s, 0.0, STOP_JAM_M)):
                 if np.isfinite(g):
                     s_star = j + v * p.time_gap_s + v * (v - vl) / (2 * b)
@@ -302,9 +333,14 @@ def plan_along_path(route: np.ndarray, speed_mps: float, speed_limit_mps: float,
     path_here = Path(np.vstack([path.pose_at(np.array([s0]))[0], path.points[path.s > s0 + 1e-6]]))
     ob = obstacles.select(_relevant(obstacles, length_m, width_m))
     boxes = _obstacle_boxes(ob, p)  # (K, T, 4, 2)
+    beside = _beside(path_here, ob, boxes, length_m, width_m, p)
+    if beside.any():
+        bare = _obstacle_boxes(ob, p, vru_pad_m=BESIDE_CLEARANCE_M)
+        boxes = np.where(beside[:, None, None, None], bare, boxes)
     zones = _conflict_zones(path_here, boxes, length_m, width_m, p)
     gap, v_lead = _leader(path_here, ob, length_m, p)
     v_max = p.cruise_fraction * speed_limit_mps
+    bends = _bend_table(path_here, p)
     if np.isfinite(stop_gap_m):  # a rule stop point on a crosswalk: stop before the crosswalk instead
         stop_gap_m = _clear_of(stop_gap_m - STOP_JAM_M, keep_clear, length_m, speed_mps, p) + STOP_JAM_M
     if keep_clear is not None and np.isfinite(gap) and v_lead < QUEUE_MPS:
@@ -317,12 +353,13 @@ def plan_along_path(route: np.ndarray, speed_mps: float, speed_limit_mps: float,
     proposals: list[tuple[str, np.ndarray]] = []
     for f in p.speed_fractions:
         proposals.append((f"cruise@{f:g}", _rollout(speed_mps, f * v_max, gap, v_lead, stop_gap_m, p,
-                                                     p.horizon_s, p.jam_m)[0]))
+                                                     p.horizon_s, p.jam_m, bends)[0]))
     order = np.argsort(zones)[:MAX_ZONES]
     for k in order[np.isfinite(zones[order])]:
         line = _clear_of(float(zones[k]) - ZONE_STEP_M, keep_clear, length_m, speed_mps, p)  # last clear sample
         g = min(stop_gap_m, max(line, 0.0) + STOP_JAM_M)
-        proposals.append((f"stop@{line:.1f}", _rollout(speed_mps, v_max, gap, v_lead, g, p, p.horizon_s, p.jam_m)[0]))
+        proposals.append((f"stop@{line:.1f}", _rollout(speed_mps, v_max, gap, v_lead, g, p, p.horizon_s, p.jam_m,
+                                                       bends)[0]))
     if keep_clear is not None:  # wait in front of each keep-clear interval ahead that can still be kept clear
         for a, _ in np.asarray(keep_clear, dtype=np.float64).reshape(-1, 2):
             # before the junction, but not on the crosswalk just before it
@@ -330,11 +367,11 @@ def plan_along_path(route: np.ndarray, speed_mps: float, speed_limit_mps: float,
             if line >= speed_mps * speed_mps / (2 * p.max_decel):
                 g = min(stop_gap_m, line + STOP_JAM_M)
                 proposals.append((f"stop@{line:.1f}", _rollout(speed_mps, v_max, gap, v_lead, g, p, p.horizon_s,
-                                                               p.jam_m)[0]))
+                                                               p.jam_m, bends)[0]))
     proposals.append(("brake", _brake(speed_mps, p, p.horizon_s)))
     best, best_key = None, None
     for name, s in proposals:
-        first = _first_conflict(path_here, s, boxes, length_m, width_m, p, ob.vulnerable)
+        first = _first_conflict(path_here, s, boxes, length_m, width_m, p, ob.vulnerable, beside)
         safe = not np.isfinite(first) or first > times[-1]
         key = (1, -_blocks(s, keep_clear, length_m), s[-1]) if safe else (0, first, -s[-1])
         if best_key is None or key > best_key:
@@ -344,7 +381,8 @@ def plan_along_path(route: np.ndarray, speed_mps: float, speed_limit_mps: float,
     s_plan = np.interp(plan_t, np.concatenate([[0.0], times]), np.concatenate([[0.0], s]))
     pts, _ = path_here.pose_at(s_plan)
     offset = -path_here.points[0]  # the ego's offset from the centreline now
-    pts = pts + offset[None] * np.clip(1.0 - plan_t / RETURN_S, 0.0, 1.0)[:, None]
+    back_m = max(RETURN_S * speed_mps, RETURN_MIN_M)
+    pts = pts + offset[None] * np.clip(1.0 - s_plan / back_m, 0.0, 1.0)[:, None]
     disp = np.diff(np.vstack([[0.0, 0.0], pts]), axis=0)
     return Decision(disp.astype(np.float32), s, name, bool(safe), zones)
 
@@ -378,9 +416,10 @@ def _clear_of(line: float, keep_clear: np.ndarray | None, length: float, speed: 
 
 
 def _first_conflict(path: Path, s: np.ndarray, boxes: np.ndarray, length: float, width: float, p: IdmParams,
-                    ob_vulnerable: np.ndarray | None = None) -> float:
+                    ob_vulnerable: np.ndarray | None = None, beside: np.ndarray | None = None) -> float:
     """[s] first check instant at which the ego's rollout box meets a predicted box within
-    ``time_buffer_s`` of it (a late or early arrival is still a conflict); inf: none."""
+    ``time_buffer_s`` of it (a late or early arrival is still a conflict); inf: none.
+    Users flagged ``beside`` (see :func:`_beside`) are checked against the ego's bare box."""
     if boxes.shape[0] == 0:
         return np.inf
     ego = _ego_boxes(path, s, length, width, p)  # (T, 4, 2)
@@ -395,6 +434,9 @@ def _first_conflict(path: Path, s: np.ndarray, boxes: np.ndarray, length: float,
     if not len(ki):
         return np.inf
     hit = paired_boxes_overlap(ego[ti], boxes[ki, tj])
+    if beside is not None and beside[ki].any():
+        b = beside[ki]
+        hit[b] = paired_boxes_overlap(_ego_boxes(path, s, length, width, p, bare=True)[ti[b]], boxes[ki[b], tj[b]])
     # a vehicle that would run into the ego where it stands now is the other's business (the
     # traffic's rules never drive into a standing vehicle, NAVSIM's stopped-ego rule);
     # pedestrians and cyclists do not look out for it, so they always count

@@ -18,6 +18,7 @@ from functools import cached_property
 import numpy as np
 from highway_env.road.road import RoadNetwork
 
+from coopdrive.geometry import curve_speeds
 from coopdrive.sim.frames import hw_to_world_heading, hw_to_world_xy, wrap_angle
 from coopdrive.sim.shapes import interp_polyline, points_in_convex, polyline_arclength, project_on_polyline
 
@@ -28,6 +29,13 @@ BLEND_M = 30.0  # [m] longest stretch over which a lateral jump between lanes is
 STRAIGHT_LIMIT_RAD = np.deg2rad(30.0)  # |heading change| below this is "straight"
 UTURN_LIMIT_RAD = np.deg2rad(150.0)  # above this a turn is a U-turn, commanded as "left" (right-hand traffic)
 NAV_HORIZON_M = 80.0  # [m] a maneuver is announced when its start is this close along the route
+# How fast a driver takes the route's bends (traffic, and the expert's predictions of it):
+# a comfortable lateral acceleration and the braking that gets down to it in time. 3 m/s^2
+# takes highway-env's 9 m right turns at 5.2 m/s and its 13 m left turns at 6.2 m/s
+# (highway-env drives them at the speed limit: 11 m/s^2 at 10 m/s).
+TURN_LAT_ACCEL = 3.0  # [m/s^2]
+TURN_DECEL = 2.0  # [m/s^2]
+CURVE_GRID_M = 0.5  # [m] spacing of the tabulated curve speeds
 
 
 class NavCommand(enum.IntEnum):
@@ -100,6 +108,19 @@ class Route:
     def pose_at(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """World positions (..., 2) [m] and headings (...) [rad] at arc lengths ``s``."""
         return interp_polyline(self.points, self.arclength, s)
+
+    @cached_property
+    def curve_speed_table(self) -> list[float]:
+        """[m/s] the bend speed limit (``TURN_LAT_ACCEL``, braking ``TURN_DECEL`` ahead of
+        each bend; inf on straights) every ``CURVE_GRID_M`` from the route start: a list,
+        read per vehicle and frame with scalar indexing."""
+        pts, _ = self.pose_at(np.arange(0.0, self.length + CURVE_GRID_M, CURVE_GRID_M))
+        return curve_speeds(pts, TURN_LAT_ACCEL, TURN_DECEL).tolist()
+
+    def curve_speed(self, s: float) -> float:
+        """[m/s] the bend speed limit at route arc length ``s`` [m] (see ``curve_speed_table``)."""
+        table = self.curve_speed_table
+        return table[min(max(int(s / CURVE_GRID_M), 0), len(table) - 1)]
 
 
 def resolve_lanes(network: RoadNetwork, start: LaneIndex, destination: str) -> tuple[LaneIndex, ...]:

@@ -2,7 +2,8 @@
 people on crosswalks, both vectorised over all vehicles.
 
 Right of way (every 0.5 s, as highway-env's ``RegulatedRoad``): every vehicle's box is
-predicted 3 s ahead along its route at constant speed (at least ``CREEP_MPS``, so a
+predicted 3 s ahead along its route at constant speed, slowed in the bends as traffic
+drives them (``Route.curve_speed``), and at least ``CREEP_MPS`` (so a
 vehicle waiting at a junction still claims the space it is about to enter). Two
 vehicles on different roads conflict when their (enlarged) boxes meet at instants less
 than ``TIME_GAP_S`` apart: a gap-acceptance test, which unlike highway-env's
@@ -47,7 +48,9 @@ TIMES = np.arange(0.0, HORIZON_S, PRED_STEP_S)  # (T,) [s], t = 0 included
 STOP_SEARCH_M = 30.0  # [m] how far along its route a yielder looks for where to stop
 STOP_SAMPLES_M = np.arange(0.0, STOP_SEARCH_M, 1.5)  # [m] offsets of those samples
 BLOCK_SAMPLES_M = np.arange(0.0, STOP_SEARCH_M, 0.5)  # [m] finer: where a vehicle stops for a standing one
-BLOCK_MARGIN_M = 0.5  # [m] bumper-to-box clearance kept to a standing vehicle in the way
+# [m] bumper-to-box clearance kept to a standing vehicle in the way (at 0.5 m, a car that
+# crept up to an ego standing in the junction was clipped by it when it moved off on its turn)
+BLOCK_MARGIN_M = 1.5
 PAST_STOP_M = 1.0  # [m] a front bumper this far past its stop point is in the conflict: it clears it
 
 
@@ -60,7 +63,14 @@ def predict_boxes(routes, progress: np.ndarray, speed: np.ndarray) -> tuple[np.n
     n = len(routes)
     pos = np.zeros((n, len(TIMES), 2))
     head = np.zeros((n, len(TIMES)))
-    s_all = progress[:, None] + np.maximum(speed, CREEP_MPS)[:, None] * TIMES[None, :]  # (N, T)
+    s_all = np.zeros((n, len(TIMES)))  # (N, T) [m] along the route: speed now, slowed in the bends
+    v_now = np.maximum(speed, CREEP_MPS).tolist()
+    for i, r in enumerate(routes):
+        s = float(progress[i])
+        for k in range(1, len(TIMES)):
+            s += min(v_now[i], max(r.curve_speed(s), CREEP_MPS)) * PRED_STEP_S
+            s_all[i, k] = s
+        s_all[i, 0] = progress[i]
     groups: dict[int, list[int]] = {}
     for i, r in enumerate(routes):
         groups.setdefault(id(r), []).append(i)
@@ -177,6 +187,10 @@ def right_of_way(routes, progress: np.ndarray, speed: np.ndarray, position: np.n
 
 WATCH_BRAKE = 7.0  # [m/s^2] the braking the per-frame watch plans with (traffic.BRAKE_MAX is 9)
 WATCH_MARGIN_M = 6.0  # [m] how far beyond that braking distance it looks
+# [m] room it keeps beside a standing ego, each side: in a turn its corners leave the box on
+# its route's tangent (a centre-steered 5 m car yaws ~15 deg off it in a 9 m turn), and an
+# ego waiting at the junction edge has its front corner a few decimetres from that box
+WATCH_SIDE_M = 0.5
 
 
 def distance_to_standing(route, progress: float, speed: float, length: float, width: float,
@@ -190,7 +204,7 @@ def distance_to_standing(route, progress: float, speed: float, length: float, wi
     ds = BLOCK_SAMPLES_M[BLOCK_SAMPLES_M <= reach]
     m = len(ds)
     pts, hd = route.pose_at(progress + ds)
-    own = box_corners(pts, hd, np.full(m, length + 2 * BLOCK_MARGIN_M), np.full(m, width))  # (M, 4, 2)
+    own = box_corners(pts, hd, np.full(m, length + 2 * BLOCK_MARGIN_M), np.full(m, width + 2 * WATCH_SIDE_M))
     k = len(boxes)
     hit = boxes_overlap(np.repeat(own, k, axis=0), np.tile(boxes, (m, 1, 1))).reshape(m, k).any(axis=1)
     if not hit.any():

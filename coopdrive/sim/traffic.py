@@ -116,6 +116,17 @@ class FastLaneMixin:
     def _closest_candidate(self) -> LaneIndex:
         net: RoadNetwork = self.road.network
         cands = self.road.lane_candidates(self.lane_index)
+        if self.itinerary is not None and self.route_k + 1 < len(self.itinerary.roads):
+            # where lanes fork (a junction entry: the straight, left and right lanes start at
+            # one point) the one its route takes; the closest by heading would be the
+            # straight one, and on it the route progress would stand still through the turn
+            after = self.itinerary.roads[self.route_k + 1]
+            for c in cands:
+                if c[:2] == after:
+                    lane = net.get_lane(c)
+                    s, lat = lane.local_coordinates(self.position)
+                    if 0.0 <= s <= lane.length and abs(lat) <= lane.width_at(s) / 2 + ON_LANE_MARGIN_M:
+                        return c
         dists = [net.get_lane(c).distance_with_heading(self.position, self.heading) for c in cands]
         k = int(np.argmin(dists))
         if dists[k] <= OFF_NETWORK_M:
@@ -230,13 +241,20 @@ class TrafficVehicle(FastLaneMixin, IDMVehicle):
         steering = math.atan(2 * math.tan(slip))
         return max(-self.MAX_STEERING_ANGLE, min(self.MAX_STEERING_ANGLE, steering))
 
+    def free_speed(self) -> float:
+        """[m/s] the speed it drives toward on a free road: its desired speed within the
+        lane's limit and the bend ahead (highway-env takes its turns at the limit)."""
+        target = self.target_speed
+        if self.lane.speed_limit is not None:
+            target = min(target, self.lane.speed_limit)
+        if self.itinerary is not None:
+            target = min(target, self.itinerary.curve_speed(self.route_progress))
+        return max(0.0, target)
+
     def _idm(self, front, gap: float) -> float:
         """IDMVehicle.acceleration for this vehicle behind ``front`` at centre distance ``gap`` [m]."""
         v = max(self.speed, 0.0)
-        target = self.target_speed
-        if self.lane.speed_limit is not None:
-            target = max(0.0, min(target, self.lane.speed_limit))
-        target = target if abs(target) > 1e-2 else 1e-2
+        target = max(self.free_speed(), 1e-2)
         accel = self.COMFORT_ACC_MAX * (1.0 - (v / abs(target)) ** self.DELTA)
         if front is not None:
             c, s_ = math.cos(self.heading), math.sin(self.heading)
@@ -259,7 +277,7 @@ class TrafficVehicle(FastLaneMixin, IDMVehicle):
     def stop_acceleration(self, gap: float) -> float:
         """IDM acceleration [m/s^2] toward a standing obstacle ``gap`` metres ahead of the bumper."""
         v = max(self.speed, 0.0)
-        v0 = max(min(self.target_speed, self.lane.speed_limit), 0.1)
+        v0 = max(self.free_speed(), 0.1)
         ab = -self.COMFORT_ACC_MAX * self.COMFORT_ACC_MIN
         s_star = STOP_JAM_M + v * self.TIME_WANTED + v * v / (2 * math.sqrt(ab))
         return self.COMFORT_ACC_MAX * (1 - (v / v0) ** self.DELTA - (s_star / max(gap, 0.1)) ** 2)

@@ -49,7 +49,7 @@ class Phase(enum.IntEnum):
     STRUCK = 4
 
 
-_FIELDS = ("uid", "cls", "tpl", "s", "s_end", "speed", "phase", "wait_left", "hurry", "dart", "struck_s")
+_FIELDS = ("uid", "cls", "tpl", "s", "s_end", "speed", "phase", "wait_left", "hurry", "dart", "struck_s", "held")
 
 
 class VruPopulation:
@@ -87,6 +87,7 @@ class VruPopulation:
         self.hurry = np.zeros(0, dtype=bool)
         self.dart = np.zeros(0, dtype=bool)
         self.struck_s = np.zeros(0)  # [s] since struck
+        self.held = np.zeros(0, dtype=bool)  # a vehicle's box stood in its way at the last step
 
         self._derived = None
 
@@ -148,7 +149,7 @@ class VruPopulation:
             phase = Phase.LEAVE
         row = dict(uid=uid, cls=int(kind), tpl=int(template), s=float(s),
                    s_end=float(self.tpl_len[template] if s_end is None else s_end), speed=float(speed),
-                   phase=int(phase), wait_left=float(wait_s), hurry=bool(hurry), dart=bool(dart), struck_s=0.0)
+                   phase=int(phase), wait_left=float(wait_s), hurry=bool(hurry), dart=bool(dart), struck_s=0.0, held=False)
         for name in _FIELDS:
             arr = getattr(self, name)
             setattr(self, name, np.concatenate([arr, np.array([row[name]], dtype=arr.dtype)]))
@@ -175,11 +176,17 @@ class VruPopulation:
         """(N, 2) positions [m] and (N,) headings [rad], world frame."""
         return self._pose(self.s)
 
-    def current_speed(self) -> np.ndarray:
-        """(N,) [m/s] speed along the path now."""
+    def walking_speed(self) -> np.ndarray:
+        """(N,) [m/s] the pace each would walk at now with nothing in its way (0 while it
+        waits at the kerb or lies struck)."""
         moving = (self.phase == Phase.APPROACH) | (self.phase == Phase.CROSS) | (self.phase == Phase.LEAVE)
         factor = np.where((self.phase == Phase.CROSS) & self.hurry, self.config.hurry_factor, 1.0)
         return np.where(moving, self.speed * factor, 0.0)
+
+    def current_speed(self) -> np.ndarray:
+        """(N,) [m/s] speed along the path now: 0 for one a vehicle holds up (what the
+        snapshot reports and a constant-velocity predictor sees)."""
+        return np.where(self.held, 0.0, self.walking_speed())
 
     def sizes(self) -> np.ndarray:
         """(N, 3) length, width, height [m]."""
@@ -209,10 +216,11 @@ class VruPopulation:
         c = self.config
         self._derived = None
         if len(self):
-            speed = self.current_speed()
+            speed = self.walking_speed()
+            self.held = np.zeros(len(self), dtype=bool)
             if vehicle_heading is not None and vehicle_size is not None and len(vehicle_xy):
-                speed = np.where(self._into_vehicle(self.s + speed * dt, vehicle_xy, vehicle_heading, vehicle_size),
-                                 0.0, speed)
+                self.held = self._into_vehicle(self.s + speed * dt, vehicle_xy, vehicle_heading, vehicle_size)
+                speed = np.where(self.held, 0.0, speed)
             self.s = self.s + speed * dt
             ph = self.phase
             arrive = (ph == Phase.APPROACH) & (self.s >= self.tpl_kerb[self.tpl])

@@ -131,3 +131,43 @@ def test_blocks_counts_only_keep_clear_intervals_not_entered_yet():
     assert _blocks(standing_on_both, kc, 5.0) == 1  # the junction only: the crosswalk is entered already
     assert _blocks(np.array([3.0, 3.0]), kc, 5.0) == 0  # ends on the crosswalk it is on: nothing new
     assert _blocks(np.array([7.0, 8.0]), kc, 5.0) == 0  # 4 m/s: it is clearing it
+
+
+def _walker(x: float, y: float, heading: float) -> Obstacles:
+    return constant_velocity([[x, y]], [[0.0, 0.0]], [heading], [0.5], [0.5], IdmParams().times, vulnerable=[True])
+
+
+def test_idm_moves_off_past_a_walker_waiting_beside_its_bumper():
+    # a pedestrian held up by the standing ego, 1.2 m beside its front corner: inside the
+    # ego's margins plus the walker's pad, so with those every move (standing included)
+    # conflicts; the bare boxes clear by 0.5 m and the ego drives on (and releases it)
+    d = plan_along_path(ROUTE, 0.0, 10.0, 5.0, 2.0, _walker(2.5, 2.2, -np.pi / 2), IdmParams())
+    assert d.safe and d.s[-1] > 5.0
+    # one standing in front of the bumper still stops it
+    d = plan_along_path(ROUTE, 0.0, 10.0, 5.0, 2.0, _walker(3.5, 0.5, -np.pi / 2), IdmParams())
+    assert d.s[-1] < 0.5
+
+
+def test_only_users_heading_its_way_lead_the_ego():
+    from coopdrive.policies.idm import Path, _leader
+
+    same = constant_velocity([[20.0, 0.5]], [[0.0, 0.0]], [0.2], [4.5], [1.8], IdmParams().times)
+    gap, _ = _leader(Path(ROUTE), same, 5.0, IdmParams())
+    assert gap == pytest.approx(20.0 - 2.5 - 0.5 * (4.5 * np.cos(0.2) + 1.8 * np.sin(0.2)), abs=1e-6)
+    # turning into the opposite lane, or crossing: a conflict zone, not a car to queue behind
+    for heading in (np.pi, 0.6 * np.pi, -np.pi / 2):
+        other = constant_velocity([[20.0, 0.5]], [[0.0, 0.0]], [heading], [4.5], [1.8], IdmParams().times)
+        assert _leader(Path(ROUTE), other, 5.0, IdmParams())[0] == np.inf
+
+
+def test_idm_slows_for_a_bend_to_its_lateral_acceleration_limit():
+    lead = np.stack([np.arange(0.0, 15.0, 2.5), np.zeros(6)], axis=-1)
+    t = np.linspace(0.0, np.pi / 2, 12)[1:]
+    arc = lead[-1] + 2.5 + np.stack([9.0 * np.sin(t), -9.0 * (1 - np.cos(t))], axis=-1) - [2.5, 0.0]
+    route = np.vstack([lead, arc, arc[-1] + np.stack([np.zeros(20), -2.5 * np.arange(1, 21)], axis=-1)])
+    p = IdmParams(horizon_s=6.0)
+    d = plan_along_path(route, 12.0, 14.0, 5.0, 2.0, Obstacles.empty(len(p.times)), p)
+    speed = np.diff(np.concatenate([[0.0], d.s])) / 0.25
+    on_arc = (d.s > 12.5 + 3.0) & (d.s < 12.5 + 9.0 * np.pi / 2 - 3.0)
+    assert on_arc.any()
+    assert np.all(speed[on_arc] ** 2 / 9.0 < 1.2 * p.bend_lat_accel)  # ~5.2 m/s, not the 14 m/s limit

@@ -137,3 +137,42 @@ def test_expert_predicts_released_traffic_to_move_off():
     car.stop_gap = 2.0  # held at its yield point
     ob = expert.predict(world, snap, row, snap.position[row], float(snap.heading[row]))
     assert moves(ob) < 2.5
+
+
+def _expert_world(speed_limit: float = 10.0) -> World:
+    sc = ScenarioConfig(world=WorldConfig(network="intersection", speed_limit_mps=speed_limit), traffic=QUIET_TRAFFIC,
+                        vrus=NO_PEOPLE, egos=(EgoConfig(entry="south", maneuver="straight", spawn_s_m=(30.0, 30.0),
+                                                        speed_mps=(0.0, 0.0)),))
+    world = World(sc)
+    world.reset(0)
+    return world
+
+
+def test_expert_predicts_a_standing_vehicle_where_and_as_it_stands():
+    # a truck that stopped mid-turn stands yawed off its lane's tangent: the prediction keeps
+    # its pose (a box rotated to the tangent would miss its corners by up to a metre)
+    world = _expert_world()
+    truck = world.add_traffic(world.layout.entries["east"], "left", 104.0, 0.0, truck=True)
+    truck.heading += 0.2
+    truck.stop_gap = 0.0
+    snap = world.snapshot()
+    row = snap.ego_rows[0]
+    ob = Expert().predict(world, snap, row, snap.position[row], float(snap.heading[row]))
+    k = int(np.flatnonzero(~ob.vulnerable)[0])
+    np.testing.assert_allclose(ob.future[k], np.repeat(ob.position[k][None], len(ob.future[k]), 0), atol=1e-9)
+    np.testing.assert_allclose(ob.future_heading[k], ob.heading[k], atol=1e-9)
+
+
+def test_expert_predicts_traffic_to_slow_down_for_its_turn():
+    travel = {}
+    for maneuver in ("straight", "right"):
+        world = _expert_world(speed_limit=14.0)
+        car = world.add_traffic(world.layout.entries["west"], maneuver, 90.0, 14.0)
+        car.target_speed = 14.0
+        snap = world.snapshot()
+        row = snap.ego_rows[0]
+        ob = Expert().predict(world, snap, row, snap.position[row], float(snap.heading[row]))
+        k = int(np.flatnonzero(~ob.vulnerable)[0])  # the car: the only other road user
+        travel[maneuver] = float(np.sum(np.hypot(*np.diff(ob.future[k], axis=0).T)))
+    assert travel["straight"] > 0.95 * 14.0 * (5.0 - 0.25)  # at its speed
+    assert travel["right"] < 0.8 * travel["straight"]  # slowed to ~5 m/s in the 9 m turn

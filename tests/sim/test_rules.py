@@ -38,7 +38,9 @@ def test_yield_stop_point_lies_before_the_crosswalk():
     stops = []
     for _ in range(16):
         world.step(controls=[(0.0, 0.0)])
-        if np.isfinite(car.yield_stop_s):
+        # stop points given while its bumper is still short of the line (the east car slows
+        # in its turn, and later checks may flag the conflict again once it rolls past)
+        if np.isfinite(car.yield_stop_s) and car.route_progress + car.LENGTH / 2 <= line:
             stops.append(car.yield_stop_s)
         if car.speed < rules.STOPPED_MPS:
             assert not convex_overlap(_box(car), cw.polygon[None])[0], "the yielding car waits on the crosswalk"
@@ -161,10 +163,13 @@ def test_distance_to_standing_finds_the_box_in_the_way():
     ahead, h = car.itinerary.pose_at(np.array([car.route_progress + 15.0]))
     box = box_corners(ahead, h, np.array([5.0]), np.array([2.0]))
     gap = rules.distance_to_standing(car.itinerary, car.route_progress, 8.0, car.LENGTH, car.WIDTH, box)
-    # centres 15 m apart, two 5 m cars, 0.5 m margin: the front bumper can move ~9.5 m
-    assert 9.0 <= gap <= 10.0
-    side = box_corners(ahead + np.array([[6.0, 0.0]]), h, np.array([5.0]), np.array([2.0]))  # beside the path
-    assert rules.distance_to_standing(car.itinerary, car.route_progress, 8.0, car.LENGTH, car.WIDTH, side) == np.inf
+    # centres 15 m apart, two 5 m cars, BLOCK_MARGIN_M: the front bumper can move ~10 - margin
+    expect = 10.0 - rules.BLOCK_MARGIN_M
+    assert expect - 0.6 <= gap <= expect
+    for off, seen in ((6.0, False), (2.0 + 0.3, True)):  # centres this far apart sideways
+        side = box_corners(ahead + np.array([[off, 0.0]]), h, np.array([5.0]), np.array([2.0]))
+        got = rules.distance_to_standing(car.itinerary, car.route_progress, 8.0, car.LENGTH, car.WIDTH, side)
+        assert np.isfinite(got) == seen  # 0.3 m beside its box: within WATCH_SIDE_M, it stops
     # beyond braking distance + margin at 2 m/s it is not looked at yet
     assert rules.distance_to_standing(car.itinerary, car.route_progress, 2.0, car.LENGTH, car.WIDTH, box) == np.inf
 

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from highway_env.vehicle.behavior import IDMVehicle
 
+from coopdrive.sim import routes
 from coopdrive.sim.autopilot import RouteFollower
 from coopdrive.sim.config import TrafficConfig
 from coopdrive.sim.shapes import box_corners, convex_overlap
@@ -42,6 +43,49 @@ def test_traffic_stops_for_a_pedestrian_on_the_crosswalk():
     for _ in range(8):
         world.step(controls=[(0.0, 0.0)])
     assert car.route_progress > 100.0  # and then it drives on
+
+
+@pytest.mark.parametrize("maneuver, radius_m", [("right", 9.0), ("left", 13.0), ("straight", np.inf)])
+def test_traffic_slows_for_the_turns_and_keeps_the_limit_on_straights(maneuver, radius_m):
+    world = World(quiet(world=dataclasses.replace(quiet().world, speed_limit_mps=14.0)))
+    world.reset(0)
+    world.egos[0].position[1] = -1000.0  # park the ego far away, out of the scene
+    car = world.add_traffic(("o0", "ir0", 0), maneuver, s_m=20.0, speed_mps=14.0)
+    car.target_speed = 14.0
+    in_junction, speeds = [], []
+    for _ in range(24):
+        world.step(controls=[(0.0, 0.0)])
+        speeds.append(car.speed)
+        if car.lane_index[:2] in world.layout.junction_roads:
+            in_junction.append(car.speed)
+    assert in_junction, "the car never reached the junction"
+    if np.isfinite(radius_m):  # the turn at about sqrt(a_lat R): 5.2 / 6.2 m/s, not the 14 m/s limit
+        bend = np.sqrt(routes.TURN_LAT_ACCEL * radius_m)
+        assert max(in_junction) ** 2 / radius_m < 4.89  # NAVSIM's comfort bound on |a_lat| (IDM lags a little)
+        assert min(in_junction) > 0.8 * bend
+    else:
+        assert min(in_junction) > 13.0
+    assert max(speeds) > 13.0  # the limit on the approach and after the turn
+
+
+@pytest.mark.parametrize("maneuver", ["left", "right", "straight"])
+def test_traffic_takes_the_lane_of_its_route_where_lanes_fork(maneuver):
+    # the three lanes out of a junction entry start at one point; the closest by heading
+    # is the straight one, on which a turning car's route progress stood still (its rules
+    # then planned from a stale position and it drove into an ego standing in its turn)
+    world = World(quiet())
+    world.reset(0)
+    world.egos[0].position[1] = -1000.0
+    car = world.add_traffic(("o3", "ir3", 0), maneuver, s_m=90.0, speed_mps=3.0)  # (left at 3 m/s: it did)
+    junction_road = car.itinerary.roads[1]
+    progress = []
+    for _ in range(16):
+        world.step(controls=[(0.0, 0.0)])
+        progress.append(car.route_progress)
+        if car.lane_index[:2] in world.layout.junction_roads:
+            assert car.lane_index[:2] == junction_road
+    assert car.itinerary.roads.index(car.lane_index[:2]) >= 1  # it got there
+    assert np.all(np.diff(progress) > 0.5)  # [m] per 0.5 s step: never frozen
 
 
 @pytest.mark.filterwarnings("ignore:.*intersection-v0 is out of date")

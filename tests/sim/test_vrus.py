@@ -81,3 +81,23 @@ def test_waiting_pedestrian_lets_an_approaching_car_pass():
     assert pop.phase[0] == Phase.WAIT
     pop.step(0.1, rng, lambda: 1, centers, np.array([[2.0, -30.0]]), np.array([[0.0, 0.0]]))  # it stopped
     assert pop.phase[0] == Phase.CROSS
+
+
+def test_a_walker_held_up_by_a_vehicle_reports_standing_and_walks_on_once_it_has_gone():
+    pop = VruPopulation(VruConfig(initial_pedestrians=0, pedestrian_rate_hz=0.0), LAYOUT.walk_paths, len(LAYOUT.crosswalks))
+    tpl = int(np.flatnonzero(pop.tpl_cw == 0)[0])  # a crossing of the south arm
+    pop.add(0, ObjectClass.PEDESTRIAN, tpl, s=pop.tpl_kerb[tpl] + 1.0, speed=1.4)  # on the crosswalk
+    centers = np.array([c.polygon.mean(axis=0) for c in LAYOUT.crosswalks])
+    rng = np.random.default_rng(0)
+    xy, h = pop.positions()
+    ahead = xy[0] + 2.0 * np.array([np.cos(h[0]), np.sin(h[0])])  # a car standing across its way
+    car = (ahead[None], np.zeros((1, 2)), np.array([h[0] + np.pi / 2]), np.array([[4.5, 1.8]]))
+    s_before = pop.s.copy()
+    for _ in range(20):
+        pop.step(0.1, rng, lambda: 1, centers, *car)
+    assert pop.held[0] and pop.current_speed()[0] == 0.0 and pop.walking_speed()[0] == 1.4
+    assert pop.s[0] - s_before[0] < 1.5  # it came up to the car and stopped there
+    s_held = pop.s.copy()
+    for _ in range(5):  # the car has gone
+        pop.step(0.1, rng, lambda: 1, centers, np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), np.zeros((0, 2)))
+    assert not pop.held[0] and pop.current_speed()[0] == 1.4 and pop.s[0] > s_held[0] + 0.5
