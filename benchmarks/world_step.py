@@ -64,9 +64,10 @@ class Timer:
         return out
 
 
-# highway-env's intersection-v0 traffic and episode length, applied to our scenario so
+# highway-env's intersection-v0 traffic, speed limit and episode length, applied to our scenario so
 # both sides simulate the same traffic (our presets may run lighter or longer).
-SAME_TRAFFIC = ("traffic.initial_vehicles=10", "traffic.spawn_probability=0.6", "world.duration_s=20")
+SAME_TRAFFIC = ("traffic.initial_vehicles=10", "traffic.spawn_probability=0.6", "world.duration_s=20",
+                "world.speed_limit_mps=10")
 
 
 class Ours:

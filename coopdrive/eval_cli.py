@@ -24,7 +24,7 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "eval", help="closed-loop evaluation of ego and RSU policies on a scenario",
         description="Run seeded closed-loop episodes (seeds SEED .. SEED+N-1) and print collision, "
-        "route completion, progress, comfort and RSU bytes/s with 95 %% intervals (Wilson for rates, "
+        "route completion, progress, comfort and RSU bytes/s with 95 % intervals (Wilson for rates, "
         "Student-t for means).")
     p.add_argument("--scenario", default="intersection-occluded", help="scenario preset name or TOML path")
     p.add_argument("--ego", default="expert", help="ego preset(s), comma-separated (e.g. expert,idm-camera)")

@@ -31,7 +31,7 @@ from coopdrive.sim.vrus import Phase
 
 ROUTE_POINTS = 40  # [1] route points ahead handed to the planner
 ROUTE_SPACING_M = 2.5  # [m] between them (100 m ahead, as EgoContext.route)
-RETURN_M = 15.0  # [m] of travel over which a predicted vehicle's pose offset from its route fades out
+POSE_FADE_M = 15.0  # [m] of travel over which a predicted vehicle's pose offset from its route fades out
 
 
 @dataclass(frozen=True)
@@ -155,9 +155,9 @@ class Expert:
             pts, h = route.pose_at(np.minimum(s, route.length))
             # the route's centreline is where the vehicle will be; it gets there from its pose
             # now (lateral offset, and a long vehicle's yaw off the tangent in a turn) over
-            # RETURN_M of travel: one standing still stays exactly as it stands
+            # POSE_FADE_M of travel: one standing still stays exactly as it stands
             here, h_here = route.pose_at(np.array([s_now]))
-            fade = np.clip(1.0 - (s - s_now) / RETURN_M, 0.0, 1.0)
+            fade = np.clip(1.0 - (s - s_now) / POSE_FADE_M, 0.0, 1.0)
             future[k] = pts + (snap.position[r] - here[0])[None] * fade[:, None]
             future_h[k] = h + wrap_angle(snap.heading[r] - h_here[0]) * fade
 

@@ -183,7 +183,8 @@ def _ego_boxes(path: Path, s: np.ndarray, length: float, width: float, p: IdmPar
     lon, lat = (0.0, 0.0) if bare else (p.margin_lon_m, p.margin_lat_m)
     # the margin goes in front only: what crosses behind the rear bumper is not in the way
     xy, h = path.pose_at(np.asarray(s, dtype=np.float64) + 0.5 * lon)
-    flat = box_corners(xy.reshape(-1, 2), h.reshape(-1), np.full(h.size, length + lon), np.full(h.size, width + 2 * lat))
+    flat = box_corners(xy.reshape(-1, 2), h.reshape(-1), np.full(h.size, length + lon),
+                       np.full(h.size, width + 2 * lat))
     return flat.reshape(*np.shape(s), 4, 2)
 
 
@@ -265,7 +266,7 @@ def _conflict_zones(path: Path, boxes: np.ndarray, length: float, width: float, 
     return out
 
 
-def _bend_table(path: "Path", p: IdmParams) -> list[float]:
+def _bend_table(path: Path, p: IdmParams) -> list[float]:
     """[m/s] the bend speed limit every BEND_GRID_M along the path from the ego (inf on
     straights): the rollouts' target speed never exceeds it."""
     pts, _ = path.pose_at(np.arange(0.0, path.s[-1] + BEND_GRID_M, BEND_GRID_M))
@@ -284,8 +285,8 @@ def _rollout(v0: float, target: float, gap: float, v_lead: float, stop_gap: floa
     b = np.sqrt(p.accel * p.comfort_decel)
     for k in range(steps):
         for _ in range(n_sub):
-            v0_here = target if bends is None else min(target, bends[min(int(s / BEND_GRID_M), len(bends) - 1)])
-            a = p.accel * (1.0 - (v / max(v0_here, 0.1)) ** 4) if target > 0 else -p.comfort_decel
+            free = target if bends is None else min(target, bends[min(int(s / BEND_GRID_M), len(bends) - 1)])
+            a = p.accel * (1.0 - (v / max(free, 0.1)) ** 4) if target > 0 else -p.comfort_decel
             for g, vl, j in ((gap - s + v_lead * k * CHECK_DT_S, v_lead, jam), (stop_gap - s, 0.0, STOP_JAM_M)):
                 if np.isfinite(g):
                     s_star = j + v * p.time_gap_s + v * (v - vl) / (2 * b)

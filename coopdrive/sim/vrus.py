@@ -149,7 +149,8 @@ class VruPopulation:
             phase = Phase.LEAVE
         row = dict(uid=uid, cls=int(kind), tpl=int(template), s=float(s),
                    s_end=float(self.tpl_len[template] if s_end is None else s_end), speed=float(speed),
-                   phase=int(phase), wait_left=float(wait_s), hurry=bool(hurry), dart=bool(dart), struck_s=0.0, held=False)
+                   phase=int(phase), wait_left=float(wait_s), hurry=bool(hurry), dart=bool(dart), struck_s=0.0,
+                   held=False)
         for name in _FIELDS:
             arr = getattr(self, name)
             setattr(self, name, np.concatenate([arr, np.array([row[name]], dtype=arr.dtype)]))

@@ -84,7 +84,8 @@ def test_waiting_pedestrian_lets_an_approaching_car_pass():
 
 
 def test_a_walker_held_up_by_a_vehicle_reports_standing_and_walks_on_once_it_has_gone():
-    pop = VruPopulation(VruConfig(initial_pedestrians=0, pedestrian_rate_hz=0.0), LAYOUT.walk_paths, len(LAYOUT.crosswalks))
+    config = VruConfig(initial_pedestrians=0, pedestrian_rate_hz=0.0)
+    pop = VruPopulation(config, LAYOUT.walk_paths, len(LAYOUT.crosswalks))
     tpl = int(np.flatnonzero(pop.tpl_cw == 0)[0])  # a crossing of the south arm
     pop.add(0, ObjectClass.PEDESTRIAN, tpl, s=pop.tpl_kerb[tpl] + 1.0, speed=1.4)  # on the crosswalk
     centers = np.array([c.polygon.mean(axis=0) for c in LAYOUT.crosswalks])
