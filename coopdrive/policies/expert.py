@@ -149,7 +149,7 @@ class Expert:
                 s = s_now + v0 * times + 0.5 * a * tc ** 2 + a * tc * (times - tc)
             else:
                 s = s_now + v0 * times  # (T,)
-            s = _slowed_for_bends(route, s_now, s, times)
+            s = route.slowed_for_bends(s_now, s, times)
             if np.isfinite(gap) and traffic:  # traffic obeys its stop point
                 s = np.minimum(s, s_now + max(gap, 0.0))
             pts, h = route.pose_at(np.minimum(s, route.length))
@@ -186,18 +186,6 @@ class Expert:
             k = index.get(first + j)
             if k is not None and vr.phase[j] != Phase.STRUCK:  # struck VRUs stand where they are
                 future[k], future_h[k] = xy[j], h[j]
-
-
-def _slowed_for_bends(route, s_now: float, s: np.ndarray, times: np.ndarray) -> np.ndarray:
-    """(T,) [m] arc lengths ``s`` at ``times`` of a vehicle moving along ``route``, slowed
-    wherever they would take a bend faster than the route's curve speed (traffic's model)."""
-    out = np.empty_like(s)
-    here, s_prev, t_prev = s_now, s_now, 0.0
-    for k, (sk, t) in enumerate(zip(s.tolist(), times.tolist())):
-        dt = t - t_prev
-        here += min(sk - s_prev, route.curve_speed(here) * dt)
-        out[k], s_prev, t_prev = here, sk, t
-    return out
 
 
 def _template_pose(vr, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -122,6 +122,18 @@ class Route:
         table = self.curve_speed_table
         return table[min(max(int(s / CURVE_GRID_M), 0), len(table) - 1)]
 
+    def slowed_for_bends(self, s_now: float, s_free: np.ndarray, times: np.ndarray,
+                         floor_mps: float = 0.0) -> np.ndarray:
+        """(T,) [m] arc lengths at ``times`` [s] (increasing, after now) of a vehicle at
+        ``s_now`` that would be at ``s_free`` on a straight road, slowed wherever that
+        takes a bend faster than ``curve_speed`` (but never below ``floor_mps``)."""
+        out = np.empty(len(times))
+        here, s_prev, t_prev = float(s_now), float(s_now), 0.0
+        for k, (sk, t) in enumerate(zip(np.asarray(s_free, dtype=np.float64).tolist(), times.tolist())):
+            here += min(sk - s_prev, max(self.curve_speed(here), floor_mps) * (t - t_prev))
+            out[k], s_prev, t_prev = here, sk, t
+        return out
+
 
 def resolve_lanes(network: RoadNetwork, start: LaneIndex, destination: str) -> tuple[LaneIndex, ...]:
     """The lanes of the shortest path from ``start`` to node ``destination`` (BFS, as

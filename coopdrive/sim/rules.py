@@ -64,13 +64,10 @@ def predict_boxes(routes, progress: np.ndarray, speed: np.ndarray) -> tuple[np.n
     pos = np.zeros((n, len(TIMES), 2))
     head = np.zeros((n, len(TIMES)))
     s_all = np.zeros((n, len(TIMES)))  # (N, T) [m] along the route: speed now, slowed in the bends
-    v_now = np.maximum(speed, CREEP_MPS).tolist()
+    s_all[:, 0] = progress
+    v_now = np.maximum(speed, CREEP_MPS)
     for i, r in enumerate(routes):
-        s = float(progress[i])
-        for k in range(1, len(TIMES)):
-            s += min(v_now[i], max(r.curve_speed(s), CREEP_MPS)) * PRED_STEP_S
-            s_all[i, k] = s
-        s_all[i, 0] = progress[i]
+        s_all[i, 1:] = r.slowed_for_bends(progress[i], progress[i] + v_now[i] * TIMES[1:], TIMES[1:], CREEP_MPS)
     groups: dict[int, list[int]] = {}
     for i, r in enumerate(routes):
         groups.setdefault(id(r), []).append(i)
