@@ -40,7 +40,7 @@ def test_dataset_yields_exact_cached_features(v2x_log_copy):
     assert "camera" not in item and tuple(item["camera_features"].shape) == (2, 48, 8)
     with torch.no_grad():
         direct = backbone(plain[5]["camera"])  # (T, P, F): the two frames as a batch
-    torch.testing.assert_close(item["camera_features"], direct, rtol=0, atol=1e-6)
+    torch.testing.assert_close(item["camera_features"], direct, rtol=1e-5, atol=1e-5)  # batch of 2 vs cached: float32 reordering
     model = omniv2x.build_planner("small", feature_dim=8)
     batch = next(iter(DataLoader(cached, batch_size=4)))
     assert validate_batch(batch, model.cfg) == 4 and torch.isfinite(model.loss(batch)["loss"])

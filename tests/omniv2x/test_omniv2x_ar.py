@@ -31,7 +31,7 @@ def test_cached_decoding_equals_the_teacher_forced_pass():
         ctx = model.encode(batch)
         x = model.normalizer.normalize(disp)
         # the joint O((L+H)^2) pass, fed its own outputs, predicts the same displacements
-        torch.testing.assert_close(model.predict(ctx.tokens, ctx.mask, x), x, atol=1e-5, rtol=0)
+        torch.testing.assert_close(model.predict(ctx.tokens, ctx.mask, x), x, atol=1e-4, rtol=1e-4)  # float32 reordering
 
 
 def test_each_prediction_depends_only_on_earlier_steps():

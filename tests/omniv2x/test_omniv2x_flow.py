@@ -7,9 +7,14 @@ import omniv2x
 from omniv2x.sampling import euler, interpolate, time_grid
 from omniv2x_fixtures import gen, make_batch, randomize, tiny_config
 
+# A batched call and per-row calls reduce in a different order: on the randomized tiny
+# planner (outputs of a few units) float32 differences reach 3.5e-5 over 60 seeds.
+BATCHED_VS_PER_ROW = {"atol": 2e-4, "rtol": 1e-4}
+
 
 def test_interpolation_convention():
-    x0, x1 = torch.randn(4, 6, 2), torch.randn(4, 6, 2)
+    g = gen(1)
+    x0, x1 = torch.randn(4, 6, 2, generator=g), torch.randn(4, 6, 2, generator=g)
     x_t, v = interpolate(x0, x1, torch.tensor([0.0, 1.0, 0.25, 0.5]))
     torch.testing.assert_close(x_t[0], x0[0])  # t = 0 is noise
     torch.testing.assert_close(x_t[1], x1[1])  # t = 1 is data
@@ -19,8 +24,9 @@ def test_interpolation_convention():
 
 @pytest.mark.parametrize("steps", [1, 3, 20])
 def test_euler_integrates_from_noise_at_t0_to_data_at_t1(steps):
-    x1 = torch.randn(2, 6, 2)
-    x0 = torch.randn(2, 6, 2)
+    g = gen(2)
+    x1 = torch.randn(2, 6, 2, generator=g)
+    x0 = torch.randn(2, 6, 2, generator=g)
     grid = time_grid(steps)
     assert grid[0] == 0.0 and grid[-1] == (steps - 1) / steps
     seen = []
@@ -76,30 +82,30 @@ def test_grid_conditions_equal_per_row_conditions():
     cfg = tiny_config()
     model = randomize(omniv2x.build_planner(cfg)).eval()
     plan = model.plan_context(make_batch(cfg))
-    x = torch.randn(3, 1, cfg.horizon, 2)
+    x = torch.randn(3, 1, cfg.horizon, 2, generator=gen(4))
     for k, cond in enumerate(model.grid_conditions(4, None)):
         shared = model.velocity(x, cond, plan)
         per_row = model.velocity(x, model.condition(torch.full((3,), k / 4)), plan)
-        torch.testing.assert_close(shared, per_row, atol=1e-5, rtol=0)
+        torch.testing.assert_close(shared, per_row, **BATCHED_VS_PER_ROW)
 
 
 def test_states_per_context_fold_like_separate_calls():
     cfg = tiny_config()
     model = randomize(omniv2x.build_planner(cfg)).eval()
     plan = model.plan_context(make_batch(cfg))
-    x = torch.randn(3, 4, cfg.horizon, 2)  # S = 4 states per context
+    x = torch.randn(3, 4, cfg.horizon, 2, generator=gen(5))  # S = 4 states per context
     t = torch.tensor([0.0, 0.25, 0.5, 0.75])
     together = model.velocity(x, model.condition(t.repeat(3)), plan)
     for s in range(4):
         alone = model.velocity_at(x[:, s], t[s], plan)
-        torch.testing.assert_close(together[:, s], alone, atol=1e-5, rtol=0)
+        torch.testing.assert_close(together[:, s], alone, **BATCHED_VS_PER_ROW)
 
 
 def test_rope_makes_the_waypoint_order_matter():
     cfg = tiny_config()
     model = randomize(omniv2x.build_planner(cfg)).eval()
     plan = model.plan_context(make_batch(cfg))
-    x = torch.randn(3, cfg.horizon, 2)
+    x = torch.randn(3, cfg.horizon, 2, generator=gen(6))
     perm = torch.tensor([5, 4, 3, 2, 1, 0])
     v = model.velocity_at(x, 0.3, plan)
     v_perm = model.velocity_at(x[:, perm], 0.3, plan)
