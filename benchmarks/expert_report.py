@@ -7,9 +7,9 @@ The expert reads only the ground truth, so by default its episodes run on the ba
 world (coopdrive/expert_world.py: the same episodes as the environment, ~15x faster,
 ``--workers`` processes); ``--env`` runs them through the full environment instead.
 
-Part 2 (``compare``): on the occluded presets, idm-v2x under the none / risk / all RSU
-policies, and once each the egos that ignore V2X (their episodes are the same under
-every RSU policy): expert, idm-camera and constant velocity, all on the same seeds. The
+Part 2 (``compare``): on the occluded presets, idm-camera (no RSU), idm-v2x under the risk
+and all RSU policies, and for reference the expert and constant velocity, all on the
+same seeds (``--rows`` picks others). The
 claim to check: the camera-only IDM crashes visibly more often than the V2X one.
 
     python benchmarks/expert_report.py                 # both parts, 200 / 100 episodes
@@ -36,9 +36,10 @@ from coopdrive.expert_world import evaluate_expert_world  # noqa: E402
 
 V2X_SCENARIOS = ("intersection-occluded", "intersection-dense", "midblock-crossing", "multi-cav-intersection")
 OCCLUDED = ("intersection-occluded", "midblock-crossing")
-# (ego, RSU) rows of part 2: only idm-v2x reads the SDSMs, so only it runs under each RSU policy
-COMPARE_ROWS = (("expert", "all"), ("idm-camera", "none"), ("idm-v2x", "none"), ("idm-v2x", "risk"),
-                ("idm-v2x", "all"), ("constant-velocity", "none"))
+# (ego, RSU) rows of part 2, the headline first: only idm-v2x reads the SDSMs, so only it
+# runs under several RSU policies (idm-v2x under "none" drives as idm-camera does)
+COMPARE_ROWS = (("idm-camera", "none"), ("idm-v2x", "risk"), ("idm-v2x", "all"), ("expert", "all"),
+                ("constant-velocity", "none"))
 TARGET_COLLISION = 0.01  # [1] the expert's collision rate must stay below this
 TARGET_COMPLETION = 0.90  # [1] and its mean route completion above this
 
@@ -66,6 +67,8 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0, help="first seed")
     ap.add_argument("--scenarios", default=",".join(V2X_SCENARIOS), help="scenarios of part 1")
     ap.add_argument("--occluded", default=",".join(OCCLUDED), help="scenarios of part 2")
+    ap.add_argument("--rows", default=",".join(f"{e}/{r}" for e, r in COMPARE_ROWS),
+                    help="ego/rsu rows of part 2, comma-separated (default: %(default)s)")
     ap.add_argument("--set", dest="overrides", action="append", default=[], help="scenario override (repeatable)")
     ap.add_argument("--out", default=None, help="append each finished row to this JSON-lines file")
     ap.add_argument("--env", action="store_true", help="part 1 through the full environment (slow)")
@@ -96,7 +99,10 @@ def main(argv=None) -> int:
                                                         "arrived", "route_completion", "wall_s")})
     if args.part in ("compare", "both"):
         for s in args.occluded.split(","):
-            rows = [_row(s, e, r, n_cmp, args.seed, max_steps, args.out, args.overrides) for e, r in COMPARE_ROWS]
+            pairs = [tuple(row.split("/", 1)) for row in args.rows.split(",")]
+            if any(len(pair) != 2 for pair in pairs):
+                ap.error(f"--rows {args.rows!r}: expected comma-separated ego/rsu pairs, e.g. idm-camera/none")
+            rows = [_row(s, e, r, n_cmp, args.seed, max_steps, args.out, args.overrides) for e, r in pairs]
             print(f"== comparison on {s} ==")
             print(format_table(rows))
             print()
