@@ -8,12 +8,16 @@ Every ego policy has ``privileged`` (a class attribute: does it need
 | name | knows about other road users | predicts them |
 |---|---|---|
 | constant-velocity | nothing (NAVSIM's constant-velocity agent) | - |
-| idm-camera | what its camera sees (an ego without V2X) | constant velocity |
-| idm-v2x | camera + the decoded V2X objects of ``obs["v2x"]`` | constant velocity |
+| idm-camera | the true state of every road user its camera sees (``ctx.visible``) | constant velocity |
+| idm-v2x | that, plus the decoded, noisy V2X objects of ``obs["v2x"]`` | constant velocity |
 | expert | the ground truth, occluded users included, and the world's rules | along their routes |
 
-The three IDM policies share one planner (:mod:`.idm`), so a comparison between them
-isolates knowledge, not planner quality.
+``idm-camera`` is a perception oracle for visible objects: no detector runs on the
+camera image; it reads the true position, velocity, heading and size of each road user
+the camera shows, and nothing of the hidden ones. So ``idm-camera`` vs ``idm-v2x``
+compares "oracle for visible objects" with "that plus noisy V2X". The three IDM
+policies share one planner (:mod:`.idm`), so a comparison between them isolates
+knowledge, not planner quality.
 """
 
 from __future__ import annotations
@@ -60,8 +64,9 @@ class ConstantVelocity:
 
 @register("ego", "idm-camera", IdmParams)
 class IdmCamera:
-    """The shared planner on the camera-visible road users only: what an ego without
-    V2X knows. Users hidden behind buildings or trucks do not exist for it."""
+    """The shared planner on the true state of the road users its camera sees
+    (``ctx.visible``): a perception oracle for visible objects, with no detector, no
+    noise and no V2X. Users hidden behind buildings or trucks do not exist for it."""
 
     privileged = False
 
@@ -98,8 +103,10 @@ class V2xParams(IdmParams):
 
 @register("ego", "idm-v2x", V2xParams)
 class IdmV2x(IdmCamera):
-    """The shared planner on the camera-visible road users plus the V2X objects the
-    RSUs sent (``obs["v2x"]`` tokens, already in the ego frame)."""
+    """The shared planner on what :class:`IdmCamera` knows (the true state of the road
+    users its camera sees) plus the V2X objects the RSUs sent (``obs["v2x"]`` tokens in
+    the ego frame, with the RSU detector's noise and misses, the channel's latency and
+    loss, and the ego's GNSS error)."""
 
     def __init__(self, params: V2xParams = V2xParams()):
         super().__init__(params)
