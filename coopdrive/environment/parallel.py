@@ -32,6 +32,7 @@ from pettingzoo import ParallelEnv
 from coopdrive.environment.context import ROUTE_AHEAD_POINTS, ROUTE_AHEAD_SPACING_M, EgoContext, VisibleObjects
 from coopdrive.geometry import box_corners, rotate, world_to_frame, wrap_angle
 from coopdrive.environment.broadcast import ego_bsm, map_message
+from coopdrive.environment.checks import checked_action, checked_seed
 from coopdrive.environment.onboard import MAP_LANES, MAP_POINTS, Onboard
 from coopdrive.environment.roadside import MAX_TRACKS, Roadside, routes_ahead
 from coopdrive.layout import MAX_AGE_S, ROUTE_POINTS, EgoFeature, TrackFeature
@@ -134,7 +135,7 @@ class CoopDriveEnv(ParallelEnv):
 
     # ------------------------------------------------------------------ reset
     def reset(self, seed: int | None = None, options: dict | None = None):
-        seq = np.random.SeedSequence(seed)
+        seq = np.random.SeedSequence(checked_seed(seed))
         world_seed, sense, radio, gnss, camera = seq.spawn(5)
         self.snapshot = self.world.reset(int(world_seed.generate_state(1)[0]))
         self.rng_sense = np.random.default_rng(sense)
@@ -163,6 +164,8 @@ class CoopDriveEnv(ParallelEnv):
 
     # ------------------------------------------------------------------ step
     def step(self, actions: dict[str, Any]):
+        if self.snapshot is None:
+            raise RuntimeError("step() called before reset(); call reset() first")
         if not self.agents:
             raise RuntimeError("step() called after the episode ended; call reset() first")
         unknown = sorted(set(actions) - set(self.agents))
@@ -199,14 +202,10 @@ class CoopDriveEnv(ParallelEnv):
         return self._outcome(sent_bytes)
 
     def _checked(self, agent: str, action: Any) -> np.ndarray:
-        """The action as float64, shape-checked; NaN/inf rejected; out-of-range clamped
-        with a warning (every finite action is legal)."""
+        """The action as float64, checked by :func:`.checks.checked_action`; out-of-range
+        clamped with a warning (every finite action is legal)."""
         space = self._act_spaces[agent]
-        a = np.asarray(action, dtype=np.float64)
-        if a.shape != space.shape:
-            raise ValueError(f"action of {agent} has shape {a.shape}; expected {space.shape}")
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f"action of {agent} contains NaN or inf: {a.tolist()}")
+        a = checked_action(agent, action, space)
         clipped = np.clip(a, space.low, space.high)
         if not np.array_equal(clipped, a):
             warnings.warn(f"action of {agent} outside its space was clamped to [{space.low.min()}, "

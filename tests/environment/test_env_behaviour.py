@@ -134,7 +134,7 @@ def test_render_draws_the_scene():
 @pytest.mark.parametrize(
     "agent, action, error, message",
     [
-        ("ego_0", np.zeros((5, 2)), ValueError, r"action of ego_0 has shape \(5, 2\); expected \(6, 2\)"),
+        ("ego_0", np.zeros((5, 2)), ValueError, r"action of ego_0 has shape \(5, 2\); expected a Box of shape \(6, 2\)"),
         ("ego_0", np.full((6, 2), np.nan), ValueError, "action of ego_0 contains NaN or inf"),
         ("rsu_0", np.full(32, np.inf), ValueError, "action of rsu_0 contains NaN or inf"),
         ("ego_9", CRUISE, KeyError, r"actions for unknown agents \['ego_9'\]"),
