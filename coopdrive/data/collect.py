@@ -9,7 +9,10 @@ for byte, whatever the number of workers or the order they finish in.
 
 Resume: only the parent writes ``manifest.json``, after a shard has been renamed into
 place. A rerun into the same folder (the default) skips every episode of a listed
-shard and redoes the rest; a kill -9 loses at most the shards in flight. A rerun must
+shard and redoes the rest; a kill -9 loses at most the shards in flight. A listed shard
+that is missing or whose size differs from the manifest's (and with ``verify=True``,
+whose sha256 differs) is taken off the manifest and deleted, and its episodes are
+collected again (``CollectResult.shards_redone`` names them). A rerun must
 match what was collected (configs, replay context, seeds, shard size, camera shape);
 ``overwrite=True`` starts over instead. More episodes than before extend the log.
 """
@@ -31,7 +34,7 @@ from typing import Any, Sequence
 from coopdrive.data import schema as S
 from coopdrive.data.atomic import remove_stale_temps
 from coopdrive.data.manifest import MANIFEST_NAME, Manifest, ManifestError
-from coopdrive.data.shards import SHARDS_DIR, SUFFIX, shard_name, shard_path
+from coopdrive.data.shards import SHARDS_DIR, SUFFIX, CorruptShardError, check_shard, shard_name, shard_path
 from coopdrive.data.sources import EpisodeSource, EpisodeSpec
 from coopdrive.data.worker import ShardResult, init_worker, run_shard, warm_up
 
@@ -56,6 +59,7 @@ class CollectResult:
     source_s: float  # [s] summed over workers: time inside the episode source
     writer_s: float  # [s] summed over workers: time checking, finalising and writing rows
     shard_done_s: tuple[float, ...] = ()  # [s] since the start, when each shard was recorded
+    shards_redone: tuple[tuple[str, str], ...] = ()  # (file, reason) of listed shards found bad on resume
 
     @property
     def samples_per_s(self) -> float:
@@ -70,6 +74,7 @@ class CollectResult:
     def as_dict(self) -> dict[str, Any]:
         d = dict(self.__dict__)
         d["shard_done_s"] = list(self.shard_done_s)
+        d["shards_redone"] = [{"file": f, "reason": r} for f, r in self.shards_redone]
         d.update(samples_per_s=self.samples_per_s, writer_share=self.writer_share)
         return d
 
@@ -137,8 +142,24 @@ def _check_resume(m: Manifest, out: Path, configs: dict, replay: dict, specs: Se
                                f"seed {old}, this run asks for {spec.seed} (another --seed?){hint}")
 
 
+def _drop_bad_shards(m: Manifest, out: Path, verify: bool) -> list[tuple[str, str]]:
+    """Take every listed shard that fails its check (presence and size; sha256 too with
+    ``verify``) off ``m``, so that its episodes are collected again; return (file, reason)
+    of each. The caller saves ``m``, then deletes the files."""
+    bad: list[CorruptShardError] = []
+    for record in m.shards:
+        try:
+            check_shard(out, record, camera_shape=m.camera_shape, digest=verify)
+        except CorruptShardError as e:
+            bad.append(e)
+    names = {e.file for e in bad}
+    m.shards = [s for s in m.shards if s.file not in names]
+    return [(e.file, e.reason) for e in bad]
+
+
 def _open_log(out: Path, overwrite: bool, request: dict, configs: dict, replay: dict, source_name: str,
-              specs: Sequence[EpisodeSpec], shard_episodes: int, camera_shape: tuple[int, ...]) -> Manifest:
+              specs: Sequence[EpisodeSpec], shard_episodes: int, camera_shape: tuple[int, ...],
+              verify: bool = False) -> tuple[Manifest, list[tuple[str, str]]]:
     if out.exists() and not out.is_dir():
         raise CollectError(f"--out {str(out)!r} is a file, not a folder")
     configs, replay = _as_json(configs), _as_json(replay)
@@ -148,6 +169,7 @@ def _open_log(out: Path, overwrite: bool, request: dict, configs: dict, replay: 
     if (out / MANIFEST_NAME).is_file():
         m = Manifest.load(out)
         _check_resume(m, out, configs, replay, specs, shard_episodes, camera_shape)
+        redone = _drop_bad_shards(m, out, verify)
         m.configs.update(configs)
         m.replay.update(replay)
         m.request = {**m.request, **request, "episodes": max(int(m.request.get("episodes", 0)),
@@ -159,11 +181,14 @@ def _open_log(out: Path, overwrite: bool, request: dict, configs: dict, replay: 
                                f"(found {', '.join(sorted(foreign)[:3])}); choose an empty or new folder")
         m = Manifest(request=request, configs=dict(configs), replay=dict(replay), source=source_name,
                      shapes=S.shapes(camera_shape))
+        redone = []
     (out / SHARDS_DIR).mkdir(exist_ok=True)
     remove_stale_temps(out)
     remove_stale_temps(out / SHARDS_DIR)  # shards in flight when a run was killed
     m.save(out)
-    return m
+    for file, _ in redone:  # only once the manifest no longer lists them: a kill here leaves unlisted files
+        shard_path(out, file).unlink(missing_ok=True)
+    return m, redone
 
 
 def plan_tasks(specs: Sequence[EpisodeSpec], done: set[tuple[str, int]],
@@ -198,12 +223,14 @@ def _validate_specs(specs: Sequence[EpisodeSpec]) -> dict[str, dict]:
 def collect(out_dir: str | os.PathLike, source: EpisodeSource, specs: Sequence[EpisodeSpec],
             workers: int = 1, *, shard_episodes: int = DEFAULT_SHARD_EPISODES, overwrite: bool = False,
             request: dict | None = None, replay: dict[str, dict] | None = None, source_name: str = "",
-            camera_shape: tuple[int, ...] = S.CAMERA_SHAPE, progress: bool = True) -> CollectResult:
+            camera_shape: tuple[int, ...] = S.CAMERA_SHAPE, progress: bool = True,
+            verify: bool = False) -> CollectResult:
     """Collect ``specs`` into the log folder ``out_dir`` with ``workers`` processes.
 
     ``request``: what the user asked (scenario, ego, rsu, base seed, ...), kept in the
     manifest. ``replay``: scenario -> ReplayContext dict, for offline V2X replay.
-    ``progress``: a tqdm bar over episodes with samples/s on stderr.
+    ``progress``: a tqdm bar over episodes with samples/s on stderr. ``verify``: on
+    resume, check every listed shard's sha256 too, not only its presence and size.
     """
     if workers < 1:
         raise CollectError(f"workers={workers} must be >= 1")
@@ -213,8 +240,8 @@ def collect(out_dir: str | os.PathLike, source: EpisodeSource, specs: Sequence[E
     configs = _validate_specs(specs)
     request = {**(request or {}), "episodes": int(max(s.episode for s in specs) + 1),
                "shard_episodes": shard_episodes}
-    m = _open_log(out, overwrite, request, configs, replay or {}, source_name, specs, shard_episodes,
-                  tuple(camera_shape))
+    m, redone = _open_log(out, overwrite, request, configs, replay or {}, source_name, specs, shard_episodes,
+                          tuple(camera_shape), verify)
     done = m.done_episodes()
     tasks = plan_tasks(specs, done, shard_episodes)
     skipped = sum(1 for s in specs if (s.scenario, s.episode) in done)
@@ -250,7 +277,7 @@ def collect(out_dir: str | os.PathLike, source: EpisodeSource, specs: Sequence[E
         episodes_run=sum(len(r.record.episodes) for r in results), shards_written=len(results),
         rows_written=sum(r.record.rows for r in results), bytes_written=sum(r.record.bytes for r in results),
         seconds=time.perf_counter() - start, source_s=sum(r.source_s for r in results),
-        writer_s=sum(r.writer_s for r in results), shard_done_s=tuple(done_s))
+        writer_s=sum(r.writer_s for r in results), shard_done_s=tuple(done_s), shards_redone=tuple(redone))
 
 
 def _progress_bar(total: int, initial: int, enabled: bool):

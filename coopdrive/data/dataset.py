@@ -36,7 +36,7 @@ from coopdrive.data import schema as S
 from coopdrive.data.manifest import Manifest, ShardRecord, load_manifest
 from coopdrive.data.replay import ReplayOptions, move_lanes, move_tokens, noisy_poses, replay_episode
 from coopdrive.data.rows import camera_to_numpy, fixed_to_numpy, struct_list_to_numpy
-from coopdrive.data.shards import CorruptShardError, check_shard, read_shard
+from coopdrive.data.shards import CorruptShardError, check_camera_layout, check_shard, read_shard
 from coopdrive.data.splits import DEFAULT_PROPORTIONS, select_episodes
 
 _EXTRA_COLUMNS = ("speed_mps", "ego_id", "ego_size", "route", "drivable_ref", "future_boxes")
@@ -162,6 +162,7 @@ class LogDataset(Dataset):
         try:
             check_shard(folder, record, camera_shape=m.camera_shape)
             table = read_shard(folder, record, columns)
+            check_camera_layout(record.file, table.schema, m.camera_shape)
             if table.num_rows != record.rows:
                 raise CorruptShardError(record.file, f"{table.num_rows} rows, the manifest says {record.rows}")
         except CorruptShardError as e:

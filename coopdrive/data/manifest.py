@@ -20,6 +20,7 @@ listed (a resumed run redoes it). Layout::
 from __future__ import annotations
 
 import json
+import re
 from dataclasses import asdict, dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
@@ -34,7 +35,80 @@ FORMAT = "coopdrive-log"
 
 
 class ManifestError(ValueError):
-    """A folder is not a readable coopdrive log (no manifest, bad JSON, unknown version)."""
+    """A folder is not a readable coopdrive log (no manifest, bad JSON, unknown version,
+    a field of the wrong type or value)."""
+
+
+_SHA256 = re.compile(r"[0-9a-f]{64}")
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _is_count_list(value: Any) -> bool:
+    """A list of non-negative ints (episode indices, seeds, row counts, shapes)."""
+    return isinstance(value, list) and all(_is_int(v) and v >= 0 for v in value)
+
+
+def _check_shard_record(path: Path, i: int, d: Any) -> None:
+    """Raise ManifestError naming ``path`` and ``shards[i].<field>`` unless ``d`` is a
+    shard record as :meth:`Manifest.to_dict` writes it."""
+    where = f"{path}: shards[{i}]"
+    if not isinstance(d, dict):
+        raise ManifestError(f"{where} must be an object, not {type(d).__name__}")
+    missing = [k for k in ShardRecord.__dataclass_fields__ if k not in d]
+    if missing:
+        raise ManifestError(f"{where} ({d.get('file', '?')!r}) lacks {', '.join(missing)}")
+    file = d["file"]
+    if not isinstance(file, str) or not file or "/" in file or "\\" in file or file in (".", ".."):
+        raise ManifestError(f"{where}.file must be a plain file name inside shards/, not {file!r}")
+    episodes = d["episodes"]
+    checks = (  # in order: the later ones rely on the earlier (episodes is a list)
+        ("scenario", lambda v: isinstance(v, str) and v != "", "a non-empty string"),
+        ("episodes", lambda v: _is_count_list(v) and v and v == sorted(set(v)),
+         "a non-empty ascending list of episode indices"),
+        ("seeds", lambda v: _is_count_list(v) and len(v) == len(episodes), "a list of non-negative ints, one per episode"),
+        ("rows", lambda v: _is_int(v) and v >= 0, "a non-negative int"),
+        ("rows_per_episode", lambda v: _is_count_list(v) and len(v) == len(episodes) and sum(v) == d["rows"],
+         "one row count per episode, summing to rows"),
+        ("bytes", lambda v: _is_int(v) and v >= 0, "a non-negative int"),
+        ("sha256", lambda v: isinstance(v, str) and _SHA256.fullmatch(v) is not None,
+         "a string of 64 lowercase hex digits"),
+    )
+    for key, ok, allowed in checks:
+        if not ok(d[key]):
+            raise ManifestError(f"{where}.{key} ({file!r}) must be {allowed}, not {d[key]!r}"[:300])
+
+
+def check_manifest_dict(path: Path, d: dict[str, Any]) -> None:
+    """Raise ManifestError naming ``path`` and the field unless the parsed manifest has the
+    structure :meth:`Manifest.to_dict` writes (so no reader trips over a wrong type later)."""
+    for key, kind in (("request", dict), ("configs", dict), ("replay", dict), ("package", dict),
+                      ("source", str), ("created_utc", str)):
+        if key in d and not isinstance(d[key], kind):
+            raise ManifestError(f"{path}: {key} must be a JSON {'object' if kind is dict else 'string'}, "
+                                f"not {type(d[key]).__name__}")
+    if "version" in d.get("package", {}) and not isinstance(d["package"]["version"], str):
+        raise ManifestError(f"{path}: package.version must be a string, not {d['package']['version']!r}")
+    for key in ("shapes", "shards"):
+        if key not in d:
+            raise ManifestError(f"{path} lacks {key!r}")
+    shapes = d["shapes"]
+    if not isinstance(shapes, dict) or not all(_is_count_list(v) for v in shapes.values()):
+        raise ManifestError(f"{path}: shapes must map column names to lists of non-negative ints, not {shapes!r}"[:300])
+    camera = shapes.get("camera")
+    if camera is None or len(camera) != 4 or camera[:2] != list(S.CAMERA_SHAPE[:2]) or 0 in camera:
+        raise ManifestError(f"{path}: shapes.camera must be [{S.CAMERA_SHAPE[0]}, {S.CAMERA_SHAPE[1]}, H, W] "
+                            f"with H, W > 0, not {camera!r}")
+    if not isinstance(d["shards"], list):
+        raise ManifestError(f"{path}: shards must be a list of shard records, not {type(d['shards']).__name__}")
+    files: set[str] = set()
+    for i, record in enumerate(d["shards"]):
+        _check_shard_record(path, i, record)
+        if record["file"] in files:
+            raise ManifestError(f"{path}: shards[{i}].file {record['file']!r} is listed twice")
+        files.add(record["file"])
 
 
 @dataclass(frozen=True)
@@ -52,10 +126,8 @@ class ShardRecord:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "ShardRecord":
-        try:
-            return cls(**{k: d[k] for k in cls.__dataclass_fields__})
-        except KeyError as e:
-            raise ManifestError(f"shard record {d.get('file', '?')!r} lacks {e}") from None
+        """A record from its manifest entry, already checked by :func:`check_manifest_dict`."""
+        return cls(**{k: d[k] for k in cls.__dataclass_fields__})
 
 
 def _now() -> str:
@@ -126,7 +198,8 @@ class Manifest:
         if version != S.SCHEMA_VERSION:
             raise ManifestError(f"{path}: schema_version={version!r}; this coopdrive reads version "
                                 f"{S.SCHEMA_VERSION} (recollect, or read it with the coopdrive that wrote it, "
-                                f"{d.get('package', {}).get('version', '?')})")
+                                f"{d.get('package', {}).get('version', '?') if isinstance(d.get('package'), dict) else '?'})")
+        check_manifest_dict(path, d)
         return cls(request=d.get("request", {}), configs=d.get("configs", {}), source=d.get("source", ""),
                    replay=d.get("replay", {}),
                    shapes=d.get("shapes", S.shapes()),

@@ -11,6 +11,7 @@ columns, statistics only for the identifier columns (what DuckDB and Ray prune o
 from __future__ import annotations
 
 import io
+import json
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -79,11 +80,12 @@ def write_shard(folder: Path, name: str, table: pa.Table) -> WrittenShard:
 
 
 def check_shard(folder: Path, record: ShardRecord, deep: bool = False,
-                camera_shape: Sequence[int] = S.CAMERA_SHAPE) -> None:
+                camera_shape: Sequence[int] = S.CAMERA_SHAPE, *, digest: bool = True) -> None:
     """Raise :class:`CorruptShardError` unless the file matches ``record``.
 
-    Size and sha256 always; ``deep`` also parses the file and compares its row count
-    and schema with what the manifest says.
+    Presence and size always; sha256 unless ``digest=False`` (a resumed collection's
+    cheap check); ``deep`` also parses the file and compares its row count, camera
+    shape and schema with what the manifest says.
     """
     path = shard_path(folder, record.file)
     if not path.is_file():
@@ -91,9 +93,11 @@ def check_shard(folder: Path, record: ShardRecord, deep: bool = False,
     size = path.stat().st_size
     if size != record.bytes:
         raise CorruptShardError(record.file, f"{size} bytes on disk, the manifest says {record.bytes} (truncated?)")
-    digest = sha256_file(path)
-    if digest != record.sha256:
-        raise CorruptShardError(record.file, f"sha256 {digest[:12]}... differs from the manifest's "
+    if not digest:
+        return
+    actual = sha256_file(path)
+    if actual != record.sha256:
+        raise CorruptShardError(record.file, f"sha256 {actual[:12]}... differs from the manifest's "
                                              f"{record.sha256[:12]}...")
     if deep:
         try:
@@ -103,9 +107,27 @@ def check_shard(folder: Path, record: ShardRecord, deep: bool = False,
             raise CorruptShardError(record.file, f"not a readable Parquet file ({e})") from None
         if meta.num_rows != record.rows:
             raise CorruptShardError(record.file, f"{meta.num_rows} rows, the manifest says {record.rows}")
+        check_camera_layout(record.file, schema, camera_shape)
         expected = S.row_schema(tuple(camera_shape))
         if not schema.remove_metadata().equals(expected.remove_metadata()):
             raise CorruptShardError(record.file, "its columns differ from the row schema")
+
+
+def check_camera_layout(file: str, schema: pa.Schema, camera_shape: Sequence[int]) -> None:
+    """Raise :class:`CorruptShardError` unless the shard's own record of its camera shape
+    (the ``coopdrive.shapes`` schema metadata the writer stores) is ``camera_shape``, the
+    manifest's: a manifest edited to another (H, W) of the same byte count would
+    otherwise reshape every frame into noise without a word."""
+    raw = (schema.metadata or {}).get(b"coopdrive.shapes")
+    try:
+        recorded = json.loads(raw)["camera"] if raw is not None else None
+    except (ValueError, TypeError, KeyError):
+        recorded = None
+    if recorded is None:
+        raise CorruptShardError(file, "its schema metadata holds no coopdrive.shapes camera entry")
+    if list(recorded) != list(camera_shape):
+        raise CorruptShardError(file, f"its camera frames are {list(recorded)} (T, C, H, W), the manifest's "
+                                      f"shapes.camera says {list(camera_shape)}")
 
 
 def read_shard(folder: Path, record: ShardRecord, columns: Sequence[str] | None = None) -> pa.Table:

@@ -22,8 +22,9 @@ EGO_ONLY_SOURCE = SyntheticSource(steps=10, egos=1, v2x=False)
 
 
 def make_log(out: Path, source: SyntheticSource, episodes: int, scenario: str = "syn", base_seed: int = 0,
-             shard_episodes: int = 2, workers: int = 1):
+             shard_episodes: int = 2, workers: int = 1, verify: bool = False):
     specs = plan_specs(scenario, source.config(), episodes, base_seed)
     replay = {scenario: source.replay_context().to_dict()} if source.v2x else None
-    return collect(out, source, specs, workers, shard_episodes=shard_episodes, replay=replay, progress=False)
+    return collect(out, source, specs, workers, shard_episodes=shard_episodes, replay=replay, progress=False,
+                   verify=verify)
 
