@@ -4,23 +4,36 @@ kind, the full PlannerConfig, and the normalisation statistics echoed for humans
 
 Loading reads JSON and safetensors only: nothing is ever unpickled. Files are written
 to a temporary name and renamed, so a crash never leaves a half-written checkpoint.
+
+Loading checks before it allocates: the config, then the safetensors header (every
+tensor's dtype, shape and byte range against the file's size) against the shapes of the
+planner the config describes, built on torch's meta device (shapes only, no memory);
+only then is the planner built and the weights read, and every weight must be finite.
+So a 1 KB config that asks for a huge planner is refused in milliseconds. Every
+problem is a :class:`CheckpointError` naming the file.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import os
 from pathlib import Path
 
+import torch
 from torch import nn
 
 from .config import PlannerConfig
-from .planner import PlannerBase, build_planner, resolve_config
+from .planner import KINDS, PlannerBase, build_planner, resolve_config
 
 FORMAT = "omniv2x-planner"
 VERSION = 1
 WEIGHTS_FILE = "model.safetensors"
 CONFIG_FILE = "config.json"
+HEADER_LENGTH_BYTES = 8  # a safetensors file opens with its JSON header's length, u64 little-endian
+MAX_HEADER_BYTES = 100_000_000  # the safetensors library's own limit on the JSON header
+DTYPE_BYTES = {"BOOL": 1, "U8": 1, "I8": 1, "F8_E4M3": 1, "F8_E5M2": 1, "I16": 2, "U16": 2, "F16": 2,
+               "BF16": 2, "I32": 4, "U32": 4, "F32": 4, "I64": 8, "U64": 8, "F64": 8}  # bytes per element
 
 
 class CheckpointError(ValueError):
@@ -60,14 +73,72 @@ def read_config(path: str | os.PathLike) -> tuple[str, PlannerConfig]:
     file = Path(path) / CONFIG_FILE
     if not file.is_file():
         raise CheckpointError(f"{file}: no such checkpoint config")
-    meta = json.loads(file.read_text())
+    try:
+        meta = json.loads(file.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise CheckpointError(f"{file}: not valid JSON ({err})") from None
+    except OSError as err:
+        raise CheckpointError(f"{file}: cannot be read ({err.strerror})") from None
+    if not isinstance(meta, dict):
+        raise CheckpointError(f"{file}: must hold a JSON object, not a {type(meta).__name__}")
     if meta.get("format") != FORMAT or meta.get("version") != VERSION:
         raise CheckpointError(f"{file}: format {meta.get('format')!r} version "
                               f"{meta.get('version')!r}, expected {FORMAT!r} version {VERSION}")
+    kind = meta.get("kind")
+    if not isinstance(kind, str) or kind not in KINDS:
+        raise CheckpointError(f"{file}: kind {kind!r} is not a planner kind; known kinds: {sorted(KINDS)}")
+    config = meta.get("config")
+    if not isinstance(config, dict):
+        raise CheckpointError(f"{file}: config must be a JSON object, not {type(config).__name__}")
     try:
-        return meta["kind"], PlannerConfig.from_dict(meta["config"])
-    except (KeyError, TypeError, ValueError) as err:
-        raise CheckpointError(f"{file}: bad config: {err}") from err
+        return kind, PlannerConfig.from_dict(config)
+    except (TypeError, ValueError, ArithmeticError) as err:
+        raise CheckpointError(f"{file}: bad config: {err}") from None
+
+
+def read_weight_shapes(path: str | os.PathLike) -> dict[str, tuple[int, ...]]:
+    """{tensor name: shape} from the safetensors header of the checkpoint folder `path`,
+    after checking that every tensor's bytes lie inside the file (a truncated file fails
+    here); reads the header only."""
+    file = Path(path) / WEIGHTS_FILE
+    if not file.is_file():
+        raise CheckpointError(f"{file}: no such weights file")
+    size = file.stat().st_size
+    with open(file, "rb") as f:
+        head = f.read(HEADER_LENGTH_BYTES)
+        if len(head) < HEADER_LENGTH_BYTES:
+            raise CheckpointError(f"{file}: not a safetensors file ({size} bytes)")
+        n = int.from_bytes(head, "little")
+        if n > min(size - HEADER_LENGTH_BYTES, MAX_HEADER_BYTES):
+            raise CheckpointError(f"{file}: its header claims {n} bytes, the file has {size}: truncated, or "
+                                  "not a safetensors file")
+        raw = f.read(n)
+    try:
+        header = json.loads(raw.decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise CheckpointError(f"{file}: garbled safetensors header ({err})") from None
+    if not isinstance(header, dict):
+        raise CheckpointError(f"{file}: garbled safetensors header (a {type(header).__name__}, not an object)")
+    data_bytes = size - HEADER_LENGTH_BYTES - n
+    shapes = {}
+    for name, entry in header.items():
+        if name == "__metadata__":
+            continue
+        ok = (isinstance(entry, dict) and entry.get("dtype") in DTYPE_BYTES
+              and isinstance(entry.get("shape"), list) and isinstance(entry.get("data_offsets"), list)
+              and all(isinstance(d, int) and d >= 0 for d in entry["shape"] + entry["data_offsets"])
+              and len(entry["data_offsets"]) == 2)
+        if not ok:
+            raise CheckpointError(f"{file}: garbled safetensors header entry for tensor {name!r}: {entry!r}"[:300])
+        begin, end = entry["data_offsets"]
+        if not begin <= end <= data_bytes:
+            raise CheckpointError(f"{file}: tensor {name!r} lies at bytes {begin}..{end} of a {data_bytes}-byte "
+                                  "data section: the file is truncated")
+        if end - begin != math.prod(entry["shape"]) * DTYPE_BYTES[entry["dtype"]]:
+            raise CheckpointError(f"{file}: tensor {name!r} of shape {entry['shape']} {entry['dtype']} "
+                                  f"does not fill its {end - begin} bytes")
+        shapes[name] = tuple(entry["shape"])
+    return shapes
 
 
 def load_planner(path: str | os.PathLike, config: str | PlannerConfig | dict | None = None,
@@ -89,14 +160,27 @@ def load_planner(path: str | os.PathLike, config: str | PlannerConfig | dict | N
         if diff:
             lines = "\n".join(f"  {k}: checkpoint {a!r}, given {b!r}" for k, (a, b) in diff.items())
             raise CheckpointError(f"{path}: config mismatch in keys {sorted(diff)}:\n{lines}")
-    model = build_planner(saved_cfg, kind=saved_kind, backbone=backbone)
-    state = load_file(str(Path(path) / WEIGHTS_FILE))
-    expected = model.state_dict()
-    missing = sorted(set(expected) - set(state))
-    unexpected = sorted(set(state) - set(expected))
-    wrong = sorted(k for k in set(state) & set(expected) if state[k].shape != expected[k].shape)
+    from safetensors import SafetensorError
+
+    file = Path(path) / WEIGHTS_FILE
+    saved = read_weight_shapes(path)
+    with torch.device("meta"):  # the config's shapes without allocating them
+        expected = {k: tuple(v.shape) for k, v in
+                    build_planner(saved_cfg, kind=saved_kind, backbone=backbone).state_dict().items()}
+    missing = sorted(set(expected) - set(saved))
+    unexpected = sorted(set(saved) - set(expected))
+    wrong = sorted(k for k in set(saved) & set(expected) if saved[k] != expected[k])
     if missing or unexpected or wrong:
-        raise CheckpointError(f"{path}: weights do not fit the config: missing {missing}, "
-                              f"unexpected {unexpected}, wrong shape {wrong}")
+        raise CheckpointError(f"{path}: weights do not fit the config: missing {missing[:10]}, "
+                              f"unexpected {unexpected[:10]}, wrong shape {wrong[:10]}")
+    try:
+        state = load_file(str(file))
+    except (SafetensorError, OSError) as err:
+        raise CheckpointError(f"{file}: unreadable weights ({err})") from None
+    not_finite = sorted(k for k, v in state.items() if v.is_floating_point() and not torch.isfinite(v).all())
+    if not_finite:
+        raise CheckpointError(f"{file}: tensor {not_finite[0]!r} holds NaN or inf"
+                              + (f" (and {len(not_finite) - 1} more: {not_finite[1:6]})" if len(not_finite) > 1 else ""))
+    model = build_planner(saved_cfg, kind=saved_kind, backbone=backbone)
     model.load_state_dict(state, strict=True)
     return model.eval()
