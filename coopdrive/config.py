@@ -84,12 +84,17 @@ def resolve_preset(kind: str, name_or_path: str | Path) -> Path:
 
 
 def read_toml(path: Path) -> dict[str, Any]:
-    """Parse a TOML file; a syntax error becomes a :class:`ConfigError` naming the file."""
+    """Parse a TOML file; a syntax error, bytes that are not UTF-8 text (TOML's encoding)
+    or an unreadable file becomes a :class:`ConfigError` naming the file."""
     try:
         with open(path, "rb") as f:
             return tomllib.load(f)
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"{path}: not valid TOML: {e}") from None
+    except UnicodeDecodeError as e:
+        raise ConfigError(f"{path}: not a TOML text file (byte {e.start} is not UTF-8: {e.reason})") from None
+    except OSError as e:
+        raise ConfigError(f"{path}: cannot be read ({e.strerror})") from None
 
 
 def preset_summary(kind: str, name: str) -> str:
@@ -115,9 +120,12 @@ def from_toml_data(cls: type[T], data: dict[str, Any], source: str, overrides: S
     applied first (``data`` is changed in place); errors name the file and the overrides."""
     for item in overrides:
         apply_override(cls, data, item, source)
-    if overrides:
-        source += f" (with --set {' '.join(overrides)})"
-    return from_dict(cls, data, source=source)
+    return from_dict(cls, data, source=with_overrides(source, overrides))
+
+
+def with_overrides(source: str, overrides: Sequence[str]) -> str:
+    """How an error names a file read with ``--set`` overrides."""
+    return f"{source} (with --set {' '.join(overrides)})" if overrides else source
 
 
 def jsonable(value: Any) -> Any:
