@@ -85,13 +85,22 @@ def validate(kind: str, value: Any) -> int:
     return bits
 
 
+# The largest payload one UPER length determinant carries without fragmenting (X.691
+# 11.9: lengths of 16K octets and over are sent in fragments); this stack never fragments, so
+# no frame it writes or accepts is longer than MAX_FRAME_BYTES, and the decoder refuses
+# a longer input before any decoding work. The largest SDSM (256 objects, every optional
+# field) takes about 8.5 KB.
+MAX_PAYLOAD_BYTES = 16383
+MAX_FRAME_BYTES = 4 + MAX_PAYLOAD_BYTES  # 2 bytes of frame header, 2 of length, the payload
+
+
 def frame_bytes(payload_bytes: int) -> int:
     """Bytes of a UPER MessageFrame carrying a payload of ``payload_bytes`` octets."""
     if payload_bytes < 128:
         return 3 + payload_bytes
-    if payload_bytes < 16384:
+    if payload_bytes <= MAX_PAYLOAD_BYTES:
         return 4 + payload_bytes
-    raise V2XValueError(f"payload of {payload_bytes} bytes needs a fragmented length; at most 16383")
+    raise V2XValueError(f"payload of {payload_bytes} bytes needs a fragmented length; at most {MAX_PAYLOAD_BYTES}")
 
 
 def payload_bytes_of(bits: int) -> int:
@@ -126,6 +135,8 @@ def unwrap(data: bytes, kind: str | None = None) -> tuple[MessageKind, bytes]:
     """Split a UPER MessageFrame into (kind, payload octets); ``kind`` checks the id."""
     if not isinstance(data, (bytes, bytearray)):
         raise V2XDecodeError(f"MessageFrame: expected bytes, got {type(data).__name__}")
+    if len(data) > MAX_FRAME_BYTES:  # first: a long input costs nothing to refuse
+        raise V2XDecodeError(f"MessageFrame: {len(data)} bytes is longer than any frame (at most {MAX_FRAME_BYTES})")
     if len(data) < 3:
         raise V2XDecodeError(f"MessageFrame: {len(data)} bytes is too short (a frame has at least 3)")
     try:
@@ -159,6 +170,9 @@ def decode_payload(kind: str, payload: bytes) -> dict[str, Any]:
     k = kind_of(kind)
     if not payload:
         raise V2XDecodeError(f"{k.title}: empty payload")
+    if len(payload) > MAX_PAYLOAD_BYTES:
+        raise V2XDecodeError(f"{k.title}: a {len(payload)}-byte payload is longer than any frame carries "
+                             f"(at most {MAX_PAYLOAD_BYTES})")
     try:
         value = uper().decode(k.type_name, bytes(payload))
     except _DECODE_FAILURES as e:
