@@ -179,8 +179,8 @@ def load_planner(path: str | os.PathLike, config: str | PlannerConfig | dict | N
         raise CheckpointError(f"{file}: unreadable weights ({err})") from None
     not_finite = sorted(k for k, v in state.items() if v.is_floating_point() and not torch.isfinite(v).all())
     if not_finite:
-        raise CheckpointError(f"{file}: tensor {not_finite[0]!r} holds NaN or inf"
-                              + (f" (and {len(not_finite) - 1} more: {not_finite[1:6]})" if len(not_finite) > 1 else ""))
+        more = f" (and {len(not_finite) - 1} more: {not_finite[1:6]})" if len(not_finite) > 1 else ""
+        raise CheckpointError(f"{file}: tensor {not_finite[0]!r} holds NaN or inf{more}")
     model = build_planner(saved_cfg, kind=saved_kind, backbone=backbone)
     model.load_state_dict(state, strict=True)
     return model.eval()

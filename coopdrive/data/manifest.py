@@ -68,7 +68,8 @@ def _check_shard_record(path: Path, i: int, d: Any) -> None:
         ("scenario", lambda v: isinstance(v, str) and v != "", "a non-empty string"),
         ("episodes", lambda v: _is_count_list(v) and v and v == sorted(set(v)),
          "a non-empty ascending list of episode indices"),
-        ("seeds", lambda v: _is_count_list(v) and len(v) == len(episodes), "a list of non-negative ints, one per episode"),
+        ("seeds", lambda v: _is_count_list(v) and len(v) == len(episodes),
+         "a list of non-negative ints, one per episode"),
         ("rows", lambda v: _is_int(v) and v >= 0, "a non-negative int"),
         ("rows_per_episode", lambda v: _is_count_list(v) and len(v) == len(episodes) and sum(v) == d["rows"],
          "one row count per episode, summing to rows"),
@@ -196,9 +197,11 @@ class Manifest:
                                 f"expected {FORMAT!r}")
         version = d.get("schema_version")
         if version != S.SCHEMA_VERSION:
+            package = d.get("package")
+            written_by = package.get("version", "?") if isinstance(package, dict) else "?"
             raise ManifestError(f"{path}: schema_version={version!r}; this coopdrive reads version "
                                 f"{S.SCHEMA_VERSION} (recollect, or read it with the coopdrive that wrote it, "
-                                f"{d.get('package', {}).get('version', '?') if isinstance(d.get('package'), dict) else '?'})")
+                                f"{written_by})")
         check_manifest_dict(path, d)
         return cls(request=d.get("request", {}), configs=d.get("configs", {}), source=d.get("source", ""),
                    replay=d.get("replay", {}),
