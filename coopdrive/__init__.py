@@ -35,7 +35,7 @@ def env(scenario: str = "intersection-occluded", **kwargs):
 
 def gym_env(scenario: str = "intersection-occluded", rsu: str = "risk", **kwargs):
     """The single-ego Gymnasium env: ego_0 learns, RSUs follow the ``rsu`` policy preset."""
-    from coopdrive.environment.single import SingleEgoEnv
+    from coopdrive.policies.single_ego import SingleEgoEnv
 
     return SingleEgoEnv(scenario, rsu, **kwargs)
 
@@ -48,7 +48,7 @@ def _register_with_gymnasium() -> None:
     except ImportError:  # gymnasium is a dependency; tolerate odd installs
         return
     if GYM_ID not in gymnasium.registry:
-        gymnasium.register(id=GYM_ID, entry_point="coopdrive.environment.single:SingleEgoEnv")
+        gymnasium.register(id=GYM_ID, entry_point="coopdrive.policies.single_ego:SingleEgoEnv")
 
 
 _register_with_gymnasium()

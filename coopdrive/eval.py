@@ -9,12 +9,12 @@ per-episode records. Conventions, named in every summary (``conventions``):
   over its egos;
 - route completion: the share of the route from the ego's start to its arrival point
   (``ARRIVED_MARGIN_M`` before the route's end) that it drove, clipped to [0, 1], 1 once
-  arrived (CARLA-style, measured from the start, not from the route's origin);
+  arrived (:mod:`coopdrive.metrics.outcome`, the expert's bare-world runner uses it too);
 - progress: metres along the route driven in the episode;
 - comfort: the mean over steps of the environment's |jerk| [m/s^3] and |lateral
   acceleration| [m/s^2] terms, and the share of steps over the NAVSIM comfort bounds
   (|jerk| 8.37 m/s^3, |a_lat| 4.89 m/s^2);
-- min TTC: the smallest constant-velocity time to collision [s] (coopdrive.rewards),
+- min TTC: the smallest constant-velocity time to collision [s] (coopdrive.metrics.rewards),
   capped at its 5 s horizon;
 - bytes/s: SDSM + MAP bytes each RSU put on the air per second of episode (UPER,
   MessageFrame included, no security envelope);
@@ -30,16 +30,17 @@ import numpy as np
 from scipy import stats
 
 from coopdrive.config import preset_names
-from coopdrive.environment.episodes import PolicyTeam
 from coopdrive.environment.parallel import CoopDriveEnv
-from coopdrive.rewards import TTC_HORIZON_S
+from coopdrive.metrics.outcome import FLAGS, EgoOutcome
+from coopdrive.metrics.rewards import TTC_HORIZON_S
+from coopdrive.policies.team import PolicyTeam
 from coopdrive.sim.config import STEP_DT_S
 from coopdrive.sim.ego import ARRIVED_MARGIN_M
 
 CONFIDENCE = 0.95  # [1] level of every interval
 JERK_LIMIT = 8.37  # [m/s^3] NAVSIM comfort bound on |jerk|
 LAT_ACCEL_LIMIT = 4.89  # [m/s^2] NAVSIM comfort bound on |lateral acceleration|
-RATES = ("collision", "at_fault", "off_road", "arrived")
+RATES = FLAGS  # the share of episodes with each outcome flag
 MEANS = ("route_completion", "progress_m", "time_s", "mean_speed_mps", "jerk", "lateral_accel",
          "comfort_violation", "min_ttc_s", "hidden_share")
 CONVENTIONS = {
@@ -103,35 +104,28 @@ class _EgoTally:
     """Per-ego accumulators of one episode."""
 
     def __init__(self, start_m: float, length_m: float):
-        self.start, self.length = start_m, length_m
-        self.end = start_m
+        self.outcome = EgoOutcome(start_m, length_m)
         self.steps = 0
         self.jerk = self.lat = self.violations = 0.0
         self.min_ttc = TTC_HORIZON_S
         self.hidden = self.near_steps = 0
-        self.flags = {"collision": False, "at_fault": False, "off_road": False, "arrived": False}
 
     def update(self, info: dict, ttc: float) -> None:
         t = _terms(info)
         self.steps += 1
-        self.end = float(info["progress_m"])
+        self.outcome.update(info["crashed"], t["at_fault"] > 0, info["off_road"], info["arrived"], info["progress_m"])
         self.jerk += t["jerk"]
         self.lat += t["lateral_accel"]
         self.violations += float(t["jerk"] > JERK_LIMIT or t["lateral_accel"] > LAT_ACCEL_LIMIT)
         self.min_ttc = min(self.min_ttc, ttc)
         self.hidden += int(info["hidden"] > 0)
-        self.flags["collision"] |= bool(info["crashed"])
-        self.flags["at_fault"] |= bool(t["at_fault"] > 0)
-        self.flags["off_road"] |= bool(info["off_road"])
-        self.flags["arrived"] |= bool(info["arrived"]) and not bool(info["crashed"])
 
     def record(self) -> dict:
-        span = max(self.length - ARRIVED_MARGIN_M - self.start, 1e-6)
-        completion = 1.0 if self.flags["arrived"] else float(np.clip((self.end - self.start) / span, 0.0, 1.0))
+        outcome = self.outcome.record()
         time_s = self.steps * STEP_DT_S
         steps = max(self.steps, 1)
-        return {**self.flags, "route_completion": completion, "progress_m": self.end - self.start, "time_s": time_s,
-                "mean_speed_mps": (self.end - self.start) / max(time_s, STEP_DT_S), "jerk": self.jerk / steps,
+        return {**outcome, "time_s": time_s,
+                "mean_speed_mps": outcome["progress_m"] / max(time_s, STEP_DT_S), "jerk": self.jerk / steps,
                 "lateral_accel": self.lat / steps, "comfort_violation": self.violations / steps,
                 "min_ttc_s": self.min_ttc, "hidden_share": self.hidden / steps}
 

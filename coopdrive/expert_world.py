@@ -4,8 +4,8 @@ The expert reads only the ground truth (the world and its snapshot), never a cam
 a GNSS fix or an SDSM, so its episodes do not depend on anything the environment adds
 to the world: stepping the bare :class:`~coopdrive.sim.world.World` with the same seed
 gives the same episode as ``coopdrive eval --ego expert`` (the same world seed, the same
-plans, the same collision, at-fault, arrival and route-completion outcomes: tested in
-tests/test_expert_world.py). Skipping the RSU lidar, tracker, cameras and codec makes a
+plans, the same collision, at-fault, arrival and route-completion outcomes, judged by
+the same :mod:`coopdrive.metrics.outcome`: tested in tests/test_expert_world.py). Skipping the RSU lidar, tracker, cameras and codec makes a
 200-episode run per scenario take minutes instead of a quarter of an hour, and
 :func:`evaluate_expert_world` spreads episodes over worker processes as well.
 
@@ -20,21 +20,16 @@ from typing import Sequence
 
 import numpy as np
 
+from coopdrive.environment.seeds import world_seed
 from coopdrive.eval import CONVENTIONS, RATES, summarize
+from coopdrive.metrics.outcome import EgoOutcome, ego_done, judge_crash
 from coopdrive.policies.expert import Expert
 from coopdrive.policies.idm import PLAN_STEPS
-from coopdrive.rewards import at_fault
 from coopdrive.scenario import load_scenario
 from coopdrive.sim.config import STEP_DT_S
-from coopdrive.sim.ego import ARRIVED_MARGIN_M
 from coopdrive.sim.world import World
 
 MEANS = ("route_completion", "progress_m", "time_s")  # the means the bare world gives
-
-
-def world_seed(seed: int) -> int:
-    """The world seed that ``CoopDriveEnv.reset(seed)`` gives its world (its first spawned stream)."""
-    return int(np.random.SeedSequence(seed).spawn(5)[0].generate_state(1)[0])
 
 
 def run_expert_episode(world: World, expert: Expert, seed: int, max_steps: int | None = None) -> dict:
@@ -46,9 +41,7 @@ def run_expert_episode(world: World, expert: Expert, seed: int, max_steps: int |
     """
     snap = world.reset(world_seed(seed))
     n = len(world.egos)
-    start = [world.ego_status(i) for i in range(n)]
-    end_m = [s.progress_m for s in start]
-    flags = [dict.fromkeys(RATES, False) for _ in range(n)]
+    outcomes = [EgoOutcome(st.progress_m, st.route_length_m) for st in (world.ego_status(i) for i in range(n))]
     live = [True] * n
     steps = 0
     while any(live) and not world.done and (max_steps is None or steps < max_steps):
@@ -57,20 +50,10 @@ def run_expert_episode(world: World, expert: Expert, seed: int, max_steps: int |
         steps += 1
         for i in np.flatnonzero(live):
             st = world.ego_status(i)
-            end_m[i] = st.progress_m
-            f = flags[i]
-            if st.crashed and not f["collision"]:
-                f["at_fault"] = at_fault(snap, snap.ego_rows[i], st.hit)
-            f["collision"] |= st.crashed
-            f["off_road"] |= st.off_road
-            f["arrived"] |= st.arrived and not st.crashed
-            live[i] = not (st.crashed or st.off_road or st.arrived)
-    per_ego = []
-    for i in range(n):
-        span = max(start[i].route_length_m - ARRIVED_MARGIN_M - start[i].progress_m, 1e-6)
-        done = end_m[i] - start[i].progress_m
-        completion = 1.0 if flags[i]["arrived"] else float(np.clip(done / span, 0.0, 1.0))
-        per_ego.append({**flags[i], "route_completion": completion, "progress_m": done})
+            _, blamed = judge_crash(snap, snap.ego_rows[i], st, outcomes[i].flags["collision"])
+            outcomes[i].update(st.crashed, blamed, st.off_road, st.arrived, st.progress_m)
+            live[i] = not ego_done(st)
+    per_ego = [o.record() for o in outcomes]
     rec = {"seed": int(seed), "steps": steps, "time_s": steps * STEP_DT_S}
     for key in RATES:
         rec[key] = any(e[key] for e in per_ego)

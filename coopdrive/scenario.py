@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Sequence
 
 from coopdrive.config import check, load_preset, preset_names
-from coopdrive.rewards import RewardConfig
+from coopdrive.metrics.rewards import RewardConfig
 from coopdrive.sensors.config import CameraConfig, GnssConfig, RsuSensorConfig, TrackerConfig
 from coopdrive.sim.config import EgoConfig, OccluderConfig, TrafficConfig, VruConfig, WorldConfig
 from coopdrive.v2x.config import ChannelConfig, SdsmConfig, TokenConfig

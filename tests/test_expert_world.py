@@ -3,7 +3,8 @@
 import pytest
 
 from coopdrive.eval import evaluate
-from coopdrive.expert_world import evaluate_expert_world, world_seed
+from coopdrive.environment.seeds import world_seed
+from coopdrive.expert_world import evaluate_expert_world
 from coopdrive.environment.parallel import CoopDriveEnv
 
 KEYS = ("collision", "at_fault", "off_road", "arrived", "route_completion", "progress_m")

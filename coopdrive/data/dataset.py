@@ -218,7 +218,7 @@ class LogDataset(Dataset):
         return cached[row]
 
     def _context(self, sh: _Shard):
-        from coopdrive.data.v2x_pipeline import ReplayContext
+        from coopdrive.v2x.send_path import ReplayContext
 
         replay = self.manifests[sh.root].replay.get(sh.record.scenario)
         if replay is None:

@@ -8,7 +8,7 @@ Two paths, chosen by what :class:`ReplayOptions` changes:
   logged ones.
 - any of ``budget_bytes_per_s``, ``latency_s``, ``object_dropout``,
   ``detection_noise_m``: the whole episode's V2X path is run again
-  (:class:`~coopdrive.data.v2x_pipeline.V2xPath`): each RSU's logged track list, thinned
+  (:class:`~coopdrive.v2x.send_path.V2xPath`): each RSU's logged track list, thinned
   and perturbed, is packed into real UPER SDSMs within the new budget, sent over a
   channel with the new latency, decoded and turned into tokens at the ego's pose (the
   logged GNSS pose, or the new noisy one). The channel keeps state across steps (token
@@ -165,7 +165,7 @@ def replay_episode(context, options: ReplayOptions, episode_seed: int, time_s: n
     each row's ego places objects with; ``tracks[i]``: row i's rsu_tracks (None for an
     ego-only row, which gets no tokens).
     """
-    from coopdrive.data.v2x_pipeline import V2xPath, split_by_rsu
+    from coopdrive.v2x.send_path import V2xPath, split_by_rsu
 
     n = len(steps)
     tokens = np.zeros((n, S.V2X_TOKENS, S.V2X_TOKEN_DIM), np.float32)

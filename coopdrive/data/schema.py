@@ -55,6 +55,8 @@ import json
 
 import pyarrow as pa
 
+from coopdrive.v2x.send_path import TRACK_FIELDS as SEND_TRACK_FIELDS
+
 SCHEMA_VERSION = 1  # bump on any change of columns, types or meaning
 
 CAMERA_SHAPE = (2, 3, 64, 192)  # (T, C, H, W) frames t-0.5 s and t, uint8
@@ -67,16 +69,10 @@ MAP_POINTS = 20  # Np: points per lane polyline
 HORIZON = 6  # plan steps, 0.5 s apart (3 s)
 ROUTE_POINTS = 40  # points of the route centreline ahead
 
-# (name, arrow type) of each rsu_tracks struct member; see the module table for units.
-TRACK_FIELDS: tuple[tuple[str, pa.DataType], ...] = (
-    ("rsu", pa.int8()), ("send_time_s", pa.float64()), ("track_id", pa.int64()),
-    ("cls", pa.int8()), ("x", pa.float64()), ("y", pa.float64()), ("z", pa.float32()),
-    ("vx", pa.float32()), ("vy", pa.float32()), ("heading", pa.float32()),
-    ("length", pa.float32()), ("width", pa.float32()), ("height", pa.float32()),
-    ("sigma_x", pa.float32()), ("sigma_y", pa.float32()), ("sigma_speed", pa.float32()),
-    ("sigma_heading", pa.float32()), ("age_s", pa.float32()), ("since_update_s", pa.float32()),
-    ("priority", pa.float32()),
-)
+# (name, arrow type) of each rsu_tracks struct member: the V2X send path's track list,
+# stored as it was sent (see the module table for units).
+TRACK_FIELDS: tuple[tuple[str, pa.DataType], ...] = tuple(
+    (name, pa.from_numpy_dtype(dtype)) for name, dtype in SEND_TRACK_FIELDS)
 # (name, arrow type) of each future_boxes struct member.
 BOX_FIELDS: tuple[tuple[str, pa.DataType], ...] = (
     ("k", pa.int8()), ("id", pa.int64()), ("cls", pa.int8()), ("x", pa.float64()),

@@ -71,7 +71,7 @@ class ResolvedSource:
 SourceFactory = Callable[[str, str, str], "ResolvedSource | None"]
 
 # Modules imported before the registry is searched; the env runner's module goes here.
-SOURCE_MODULES: tuple[str, ...] = ("coopdrive.environment.episodes",)
+SOURCE_MODULES: tuple[str, ...] = ("coopdrive.data.env_source",)
 
 _FACTORIES: dict[str, SourceFactory] = {}
 _imported = False

@@ -2,7 +2,7 @@
 
 It exists to exercise the log layer end to end without the env (tests, the collection
 benchmark, trying the pipeline): it follows the row contract exactly, with the real
-V2X path for the V2X columns (:class:`~coopdrive.data.v2x_pipeline.V2xPath`: tracks ->
+V2X path for the V2X columns (:class:`~coopdrive.v2x.send_path.V2xPath`: tracks ->
 UPER SDSM -> channel -> decoded tokens). The world is kinematic: every road user moves
 at a constant speed and turn rate; the camera is a flat-shaded pinhole view of the
 other users' boxes. ``step_cost_s`` burns CPU per step to stand in for the env's own
@@ -20,7 +20,7 @@ import numpy as np
 
 from coopdrive.data import schema as S
 from coopdrive.data.sources import EpisodeSpec
-from coopdrive.data.v2x_pipeline import ReplayContext, RsuSite
+from coopdrive.v2x.send_path import ReplayContext, RsuSite, V2xPath
 
 STEP_S = 0.5  # [s] policy step
 SIZES = {0: (4.5, 1.8, 1.5), 1: (0.5, 0.5, 1.7), 2: (1.8, 0.6, 1.7)}  # class -> (l, w, h) [m]
@@ -70,8 +70,6 @@ class SyntheticSource:
         world = _World(rng, self.egos, self.others)
         path = None
         if self.v2x:
-            from coopdrive.data.v2x_pipeline import V2xPath
-
             path = V2xPath(self.replay_context(), rng=np.random.default_rng([spec.seed, 1]))
         previous: dict[int, np.ndarray] = {}
         for step in range(self.steps):

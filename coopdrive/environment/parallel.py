@@ -34,8 +34,10 @@ from coopdrive.geometry import box_corners, rotate, world_to_frame, wrap_angle
 from coopdrive.environment.broadcast import ego_bsm, map_message
 from coopdrive.environment.onboard import MAP_LANES, MAP_POINTS, Onboard
 from coopdrive.environment.roadside import MAX_TRACKS, Roadside, routes_ahead
+from coopdrive.environment.seeds import episode_seeds, world_seed
 from coopdrive.layout import MAX_AGE_S, ROUTE_POINTS, EgoFeature, TrackFeature
-from coopdrive.rewards import TERMS, TTC_HORIZON_S, at_fault, comfort_terms, time_to_collision
+from coopdrive.metrics.outcome import ego_done, judge_crash
+from coopdrive.metrics.rewards import TERMS, TTC_HORIZON_S, comfort_terms, time_to_collision
 from coopdrive.scenario import ScenarioConfig, load_scenario
 from coopdrive.sensors.camera import FrontCamera
 from coopdrive.sensors.ground import GroundTexture
@@ -134,13 +136,12 @@ class CoopDriveEnv(ParallelEnv):
 
     # ------------------------------------------------------------------ reset
     def reset(self, seed: int | None = None, options: dict | None = None):
-        seq = np.random.SeedSequence(seed)
-        world_seed, sense, radio, gnss, camera = seq.spawn(5)
-        self.snapshot = self.world.reset(int(world_seed.generate_state(1)[0]))
-        self.rng_sense = np.random.default_rng(sense)
-        self.rng_gnss = np.random.default_rng(gnss)
-        self.rng_camera = np.random.default_rng(camera)
-        self.channel = Channel(self.scenario.channel, np.random.default_rng(radio))
+        seeds = episode_seeds(seed)
+        self.snapshot = self.world.reset(world_seed(seed))
+        self.rng_sense = np.random.default_rng(seeds.sense)
+        self.rng_gnss = np.random.default_rng(seeds.gnss)
+        self.rng_camera = np.random.default_rng(seeds.camera)
+        self.channel = Channel(self.scenario.channel, np.random.default_rng(seeds.radio))
         self.agents = list(self.possible_agents)
         self.done_egos: set[str] = set()
         self.crashed: set[str] = set()  # egos whose collision was already rewarded
@@ -280,13 +281,13 @@ class CoopDriveEnv(ParallelEnv):
             jerk, lateral = comfort_terms(speeds, yaw, FRAME_DT_S)
             ttc = time_to_collision(self.snapshot, row)
             self.ttc[name] = ttc
-            new_crash = status.crashed and name not in self.crashed
+            new_crash, blamed = judge_crash(self.snapshot, row, status, name in self.crashed)
             if status.crashed:
                 self.crashed.add(name)
             terms = {
                 "progress": status.progress_m - self.progress[name],
                 "collision": float(new_crash),
-                "at_fault": float(new_crash and at_fault(self.snapshot, row, status.hit)),
+                "at_fault": float(blamed),
                 "off_road": float(status.off_road),
                 "jerk": jerk,
                 "lateral_accel": lateral,
@@ -295,7 +296,7 @@ class CoopDriveEnv(ParallelEnv):
             self.progress[name] = status.progress_m
             terms_of[name] = terms
             rewards[name] = rw.weighted(terms)
-            terminations[name] = bool(status.crashed or status.off_road or status.arrived)
+            terminations[name] = ego_done(status)
             truncations[name] = bool(timeout and not terminations[name])
         live = [n for n in terms_of]
         team = float(np.mean([rewards[n] for n in live])) if live else 0.0

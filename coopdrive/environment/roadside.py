@@ -11,8 +11,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from coopdrive.data.emit import tracks_column
-from coopdrive.data.v2x_pipeline import order_tracks, tracks_to_objects
 from coopdrive.layout import MAX_AGE_S, ROUTE_POINTS, ROUTE_SPACING_M, EgoFeature, TrackFeature
 from coopdrive.sensors.config import RsuSensorConfig, TrackerConfig
 from coopdrive.sensors.rsu import RsuSensor
@@ -22,6 +20,7 @@ from coopdrive.v2x.channel import Channel, SendResult
 from coopdrive.v2x.config import SdsmConfig
 from coopdrive.v2x.geodesy import GeoOrigin
 from coopdrive.v2x.messages import Bsm
+from coopdrive.v2x.send_path import order_tracks, rsu_source_id, track_list, tracks_to_objects
 from coopdrive.v2x.writer import SdsmWriter
 
 MAX_TRACKS = 32  # [1] track slots in the RSU observation and action
@@ -38,8 +37,7 @@ class Roadside:
         self.position = np.asarray(sensor.position_m, dtype=np.float64)  # (2,) [m]
         self.sensor = RsuSensor(sensor, occluders)
         self.tracker = Tracker(tracker)
-        source_id = f"RSU{index}".encode()  # 4 ASCII bytes: "RSU0".. (the replay path's default ids)
-        self.writer = SdsmWriter(sdsm, origin, (*sensor.position_m, sensor.mount_height_m), source_id)
+        self.writer = SdsmWriter(sdsm, origin, (*sensor.position_m, sensor.mount_height_m), rsu_source_id(index))
         self.tracks: TrackSet | None = None
         self.slots = np.full(MAX_TRACKS, -1, dtype=np.int64)  # track id in each slot, -1 empty
         self.last_sent: dict[int, float] = {}  # track id -> time [s] it was last in an SDSM
@@ -141,8 +139,8 @@ class Roadside:
         """Write and send an SDSM of the tracks with positive priority, highest first;
         None when the link is not due (message rate) or nothing is chosen.
 
-        The tracks go through the same struct-of-arrays form and ordering that a log
-        replay uses (:mod:`coopdrive.data.v2x_pipeline`), so replaying a log with its
+        The tracks take the send path of :mod:`coopdrive.v2x.send_path` (track list,
+        ordering, SDSM objects), the one a log replay takes, so replaying a log with its
         own settings gives back the tokens the ego saw online.
         """
         if not channel.due(now_s, self.name):
@@ -150,16 +148,16 @@ class Roadside:
         t = self.confirmed()
         if t is None or len(t) == 0:
             return None
-        column = tracks_column(t, self.index, now_s, self.track_priorities(t, priorities))
+        offered = track_list(t, self.index, now_s, self.track_priorities(t, priorities))
         ego_xy = np.array([np.asarray(p, np.float64)[:2] for p in receivers.values()]).reshape(-1, 2)
-        order = order_tracks(column, ego_xy)
+        order = order_tracks(offered, ego_xy)
         if not order.size:
             return None
-        objects = tracks_to_objects(column, order, self.writer, now_s)
+        objects = tracks_to_objects(offered, order, self.writer, now_s)
         result = channel.send(now_s, self.name, self.writer.packer(now_s, objects), self.position, receivers)
         if result.status == "sent":  # (the packer advanced the message counter)
             for i in result.items:
-                self.last_sent[int(column["track_id"][order[i]])] = now_s
+                self.last_sent[int(offered["track_id"][order[i]])] = now_s
         return result
 
 

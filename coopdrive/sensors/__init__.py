@@ -8,7 +8,7 @@ Settings live in :mod:`coopdrive.sensors.config`; the RSU's tracker is
 - :class:`RsuSensor` -> :class:`Detections` (rsu.py; line of sight in line_of_sight.py)
 - :class:`FrontCamera` + :class:`GroundMap` -> :class:`CameraFrame` (camera.py, ground.py)
 - :class:`Gnss` -> :class:`GnssFix` (gnss.py)
-- detector-quality measurement (AP) in quality.py
+- detector quality (AP) is measured in :mod:`coopdrive.metrics.detection`
 """
 
 from coopdrive.sensors.camera import CameraFrame, FrontCamera

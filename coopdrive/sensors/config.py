@@ -12,11 +12,11 @@ Experiments) reports its infrastructure detector as CenterPoint with vehicle AP 
 ~0.8 m of longitudinal offset, so the preset's AP comes from three parts, each a field
 below: the detection probability over range (recall), the box noise (how many hits
 clear IoU 0.7) and the false alarms with their scores (precision).
-Measured on 8 seeded scenes of 30 cars (:func:`coopdrive.sensors.quality.measure_vehicle_ap`):
+Measured on 8 seeded scenes of 30 cars (:func:`coopdrive.metrics.detection.measure_vehicle_ap`):
 AP@0.7 = 0.72 (0.70..0.74 across seeds); AP@0.5 = 0.75; the same detection probabilities
 with exact boxes give 0.79, so about 0.21 of the loss is recall (range fall-off, cars
 hidden behind cars) and 0.07 is localisation. The detection probability of a fully visible
-car is 0.96 out to 60 m, 0.88 at 80 m, 0.49 at 96 m. tests/sensors/test_quality.py keeps
+car is 0.96 out to 60 m, 0.88 at 80 m, 0.49 at 96 m. tests/metrics/test_detection.py keeps
 the preset's AP within 0.72 +- 0.05.
 """
 

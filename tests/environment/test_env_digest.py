@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from coopdrive.config import preset_names
-from coopdrive.environment.episodes import PolicyTeam
+from coopdrive.policies.team import PolicyTeam
 from coopdrive.environment.parallel import CoopDriveEnv
 
 RECORDED = Path(__file__).parent / "data" / "episode_digests.json"

@@ -5,7 +5,7 @@ import pytest
 
 from coopdrive.geometry import box_corners
 from coopdrive.sensors.config import RsuSensorConfig
-from coopdrive.sensors.quality import ApFrame, average_precision, measure_vehicle_ap
+from coopdrive.metrics.detection import ApFrame, average_precision, measure_vehicle_ap
 from coopdrive.sensors.rsu import Detections
 
 

@@ -1,19 +1,22 @@
-"""The RSU -> ego V2X path, built from the V2X stack, for replaying logged track lists.
+"""The RSU -> ego send path: an RSU's track list, the order it is offered in, the SDSM
+objects written from it, the channel and the ego's tokens.
 
-A log keeps every RSU's full track list at send time (``rsu_tracks``), so a different
-budget, latency, object dropout or detection noise can be applied offline. This module
-is the path a track list takes, with the V2X engineer's parts:
+The environment's roadside units and the offline replay of a driving log both send
+through this module, so "replaying a log with its own settings gives back the tokens
+the ego saw online" holds by construction (a test checks it):
 
-    tracks (world) -> DetectedObject offsets from the RSU's refPos (SdsmWriter)
+    TrackSet -> track list (struct of arrays at send precision, :func:`track_list`)
+      -> :func:`order_tracks` (the RSU policy's priorities, highest first)
+      -> DetectedObject offsets from the RSU's refPos (:func:`tracks_to_objects`)
       -> SdsmPacker (exact UPER sizes, highest priority first, within the bucket)
       -> Channel (rate slots, token bucket, latency, loss) -> ego inbox
       -> decode_sdsm -> object_tokens (ego frame of the ego's pose estimate)
 
-:class:`ReplayContext` is what the path needs to know about a scenario (geo origin,
-RSU sites, channel, SDSM and token settings). The episode source provides it (it goes
-into the manifest under ``replay``), so offline replay needs no simulator. The
-synthetic source uses this same path online, which makes "replay with the logged
-settings reproduces the logged tokens" a test.
+A driving log stores each RSU's track list exactly as :data:`TRACK_FIELDS` lays it out
+(its ``rsu_tracks`` column), so a different budget, latency, object dropout or detection
+noise can be applied offline. :class:`ReplayContext` is what the path needs to know
+about a scenario (geo origin, RSU sites, channel, SDSM and token settings); it goes
+into a log's manifest under ``replay``, so offline replay needs no simulator.
 """
 
 from __future__ import annotations
@@ -31,6 +34,33 @@ from coopdrive.v2x.config import ChannelConfig, SdsmConfig, TokenConfig
 # without replay never needs them (nor the ASN.1 compile they trigger).
 
 WORLD_GEO_ORIGIN = (42.30059, -83.69826, 250.0)  # (lat deg, lon deg, alt m): WorldConfig's default
+
+# (name, numpy dtype) of each array of a track list (one entry per track). The float32
+# members are the precision at which a track is sent and logged: the env sends what a
+# log can store, so replaying the log reproduces the SDSMs bit for bit.
+TRACK_FIELDS: tuple[tuple[str, type], ...] = (
+    ("rsu", np.int8),  # index of the RSU that tracks it
+    ("send_time_s", np.float64),  # [s] simulation time of the send
+    ("track_id", np.int64),  # the tracker's id
+    ("cls", np.int8),  # ObjectClass
+    ("x", np.float64), ("y", np.float64),  # [m] world east, north
+    ("z", np.float32),  # [m] height above the ground plane
+    ("vx", np.float32), ("vy", np.float32),  # [m/s] world east, north
+    ("heading", np.float32),  # [rad] counter-clockwise from east
+    ("length", np.float32), ("width", np.float32), ("height", np.float32),  # [m]
+    ("sigma_x", np.float32), ("sigma_y", np.float32),  # [m] 1-sigma east, north
+    ("sigma_speed", np.float32),  # [m/s] 1-sigma
+    ("sigma_heading", np.float32),  # [rad] 1-sigma
+    ("age_s", np.float32),  # [s] since the track was born
+    ("since_update_s", np.float32),  # [s] since its last detection
+    ("priority", np.float32),  # the RSU policy's action for the track; NaN when none was given
+)
+CONFIRMED = 1  # coopdrive.tracking.TrackStatus.CONFIRMED: only confirmed tracks are sent
+
+
+def rsu_source_id(index: int) -> bytes:
+    """The SDSM sourceID (4-byte temporary id) of the scenario's RSU ``index``: "RSU0", .."""
+    return f"RSU{index}".encode()
 
 
 @dataclass(frozen=True)
@@ -75,12 +105,41 @@ def _from_json(x: Any) -> Any:
     return x
 
 
+def track_list(tracks: Any, rsu: int, send_time_s: float, priority: Sequence[float] | None = None,
+               z: Sequence[float] | float = 0.0) -> dict[str, np.ndarray]:
+    """One RSU's confirmed tracks (a :class:`~coopdrive.tracking.TrackSet`, or anything with
+    its arrays) as a track list laid out as :data:`TRACK_FIELDS`, in the tracker's order.
+
+    ``priority``: the RSU policy's action per track (same order), NaN when absent;
+    ``z``: track heights above the ground plane [m] (the tracker is planar).
+    """
+    n = len(tracks.ids)
+    keep = np.ones(n, bool) if getattr(tracks, "status", None) is None else np.asarray(tracks.status) == CONFIRMED
+    if not keep.any():
+        return {name: np.zeros(0, dtype=dtype) for name, dtype in TRACK_FIELDS}
+    prio = np.full(n, np.nan) if priority is None else np.asarray(priority, dtype=np.float64)
+    if prio.shape != (n,):
+        raise ValueError(f"priority has shape {prio.shape}; expected one value per track ({n},)")
+    position = np.asarray(tracks.position, dtype=np.float64)
+    velocity = np.asarray(tracks.velocity, dtype=np.float64)
+    sigma = np.asarray(tracks.position_sigma, dtype=np.float64).reshape(n, 2)
+    values = {
+        "rsu": np.full(n, rsu), "send_time_s": np.full(n, float(send_time_s)), "track_id": tracks.ids,
+        "cls": tracks.classes, "x": position[:, 0], "y": position[:, 1], "z": np.broadcast_to(z, (n,)),
+        "vx": velocity[:, 0], "vy": velocity[:, 1], "heading": tracks.heading, "length": tracks.length,
+        "width": tracks.width, "height": tracks.height, "sigma_x": sigma[:, 0], "sigma_y": sigma[:, 1],
+        "sigma_speed": tracks.speed_sigma, "sigma_heading": tracks.heading_sigma, "age_s": tracks.age_s,
+        "since_update_s": tracks.time_since_update_s, "priority": prio,
+    }
+    return {name: np.asarray(values[name])[keep].astype(dtype) for name, dtype in TRACK_FIELDS}
+
+
 def order_tracks(tracks: Mapping[str, np.ndarray], ego_xy: np.ndarray) -> np.ndarray:
     """Indices of the tracks to offer, highest priority first.
 
     The logged priority (the RSU policy's action) decides and priority 0 means "do not
-    send" (as in the env); tracks without one (NaN) come last; ties go to the track
-    nearest to any ego, then the smaller track id. The env sends with this same order.
+    send"; tracks without one (NaN) come last; ties go to the track nearest to any ego,
+    then the smaller track id.
     """
     n = len(tracks["track_id"])
     if n == 0:
@@ -96,8 +155,8 @@ def order_tracks(tracks: Mapping[str, np.ndarray], ego_xy: np.ndarray) -> np.nda
 
 def tracks_to_objects(tracks: Mapping[str, np.ndarray], order: Sequence[int], writer: Any,
                       send_time_s: float) -> list:
-    """Tracks (struct of arrays, world frame) -> SDSM DetectedObjects in ``order``, by the
-    writer's own conversion (``SdsmWriter.objects_from_world``)."""
+    """A track list (:data:`TRACK_FIELDS`, world frame) -> SDSM DetectedObjects in ``order``,
+    by the writer's own conversion (``SdsmWriter.objects_from_world``)."""
     idx = np.asarray(order, dtype=np.int64)
     if len(idx) == 0:
         return []
@@ -111,7 +170,8 @@ def tracks_to_objects(tracks: Mapping[str, np.ndarray], order: Sequence[int], wr
 
 
 class V2xPath:
-    """One episode's RSU -> ego path: writers, channel and each ego's inbox.
+    """One episode's RSU -> ego path replayed from track lists: writers, channel and each
+    ego's inbox (the environment runs the same steps with its live RSUs and egos).
 
     Call :meth:`send` for each RSU's new track list, then :meth:`receive` for each ego,
     once per step, in time order.
@@ -134,7 +194,7 @@ class V2xPath:
 
     def send(self, now_s: float, rsu: int, tracks: Mapping[str, np.ndarray],
              egos: Mapping[str, np.ndarray]) -> bytes | None:
-        """Offer RSU ``rsu``'s track list (its own rows only) to the channel at ``now_s``.
+        """Offer RSU ``rsu``'s track list (its own entries only) to the channel at ``now_s``.
 
         ``egos``: world (x, y) of every receiver. Returns the frame sent, if any.
         """
@@ -174,6 +234,7 @@ class V2xPath:
 
 
 def split_by_rsu(tracks: Mapping[str, np.ndarray]) -> dict[int, dict[str, np.ndarray]]:
-    """A row's rsu_tracks -> {rsu index: that RSU's rows}, RSUs ascending."""
+    """Several RSUs' track lists in one (a log row's rsu_tracks) -> {rsu index: that RSU's
+    list}, RSUs ascending."""
     rsu = np.asarray(tracks["rsu"])
     return {int(r): {k: np.asarray(v)[rsu == r] for k, v in tracks.items()} for r in np.unique(rsu)}

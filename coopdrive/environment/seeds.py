@@ -1,0 +1,38 @@
+"""The seed layout of an episode: which generator each part of ``reset(seed)`` draws from.
+
+One episode seed fixes the whole episode. numpy's SeedSequence spawns an independent
+stream per part, so adding draws to one part never shifts another's. Every runner that
+must reproduce the environment's episodes (the env itself, the expert on the bare world,
+the policy team) takes its streams from here.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+
+class EpisodeSeeds(NamedTuple):
+    """The environment's streams of one episode seed, in spawn order."""
+
+    world: np.random.SeedSequence  # the World's traffic, pedestrians and occluders
+    sense: np.random.SeedSequence  # the RSU sensors' detection noise, misses and false alarms
+    radio: np.random.SeedSequence  # the channel's latency jitter and losses
+    gnss: np.random.SeedSequence  # the egos' GNSS noise
+    camera: np.random.SeedSequence  # the egos' cameras
+
+
+def episode_seeds(seed: int | None) -> EpisodeSeeds:
+    """The environment's streams of ``reset(seed)`` (None: fresh OS entropy)."""
+    return EpisodeSeeds(*np.random.SeedSequence(seed).spawn(len(EpisodeSeeds._fields)))
+
+
+def world_seed(seed: int | None) -> int:
+    """The integer seed the environment's ``reset(seed)`` gives its World."""
+    return int(episode_seeds(seed).world.generate_state(1)[0])
+
+
+def policy_streams(seed: int, n: int) -> list[np.random.SeedSequence]:
+    """``n`` streams for the policies of an episode (in agent order), apart from the env's."""
+    return np.random.SeedSequence([seed, 1]).spawn(n)

@@ -1,0 +1,45 @@
+"""Policies for every agent of a :class:`~coopdrive.environment.parallel.CoopDriveEnv`.
+
+:class:`PolicyTeam` drives the egos with one ego agent preset and the RSUs with one RSU
+agent preset (names or paths, with ``--set params.x=...`` overrides each). The closed-
+loop evaluation, the env as a log source and the digest test all run episodes with it.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from coopdrive.environment.parallel import CoopDriveEnv
+from coopdrive.environment.seeds import policy_streams
+from coopdrive.policies import make_agent
+
+
+class PolicyTeam:
+    """Policies for every agent of ``env``: ``ego`` and ``rsu`` are agent preset names
+    (or paths), with optional ``--set params.x=...`` overrides each."""
+
+    def __init__(self, env: CoopDriveEnv, ego: str, rsu: str, ego_overrides: tuple[str, ...] = (),
+                 rsu_overrides: tuple[str, ...] = ()):
+        self.env = env
+        self.egos = {name: make_agent(ego, role="ego", overrides=ego_overrides) for name in env.ego_names}
+        self.rsus = {name: make_agent(rsu, role="rsu", overrides=rsu_overrides) for name in env.rsu_names}
+
+    def reset(self, seed: int) -> tuple[dict, dict]:
+        obs, infos = self.env.reset(seed=seed)
+        # Policies draw from their own streams of the episode seed: the episode is fixed by it.
+        policies = [*self.egos.values(), *self.rsus.values()]
+        for policy, stream in zip(policies, policy_streams(seed, len(policies))):
+            policy.reset(np.random.default_rng(stream))
+        return obs, infos
+
+    def actions(self, obs: dict[str, Any]) -> dict[str, np.ndarray]:
+        out = {}
+        for name in self.env.agents:
+            if name in self.egos:
+                policy = self.egos[name]
+                out[name] = policy.plan(obs[name], self.env.ego_context(name, privileged=policy.privileged))
+            else:
+                out[name] = self.rsus[name](obs[name])
+        return out
