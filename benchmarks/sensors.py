@@ -19,11 +19,11 @@ import time
 
 import numpy as np
 
-from coopdrive.sensors.camera import FrontCamera, GroundMap
+from coopdrive.sensors.camera import FrontCamera
 from coopdrive.sensors.config import CameraConfig, GnssConfig, RsuSensorConfig, TrackerConfig
 from coopdrive.sensors.gnss import Gnss
 from coopdrive.sensors.rsu import RsuSensor
-from coopdrive.sim.truth import ObjectClass, Occluder, Snapshot
+from coopdrive.sim.truth import GroundMap, ObjectClass, Occluder, Snapshot
 from coopdrive.tracking import Tracker
 
 POLICY_PERIOD_S = 0.5  # one env step [s]

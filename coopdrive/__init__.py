@@ -13,7 +13,7 @@ ego's camera and GNSS), ``coopdrive.v2x`` (SDSM/BSM/MAP codec and the channel),
 The environment constructors import lazily so ``import coopdrive`` stays cheap.
 """
 
-__version__ = "0.1.0"
+from coopdrive.version import __version__  # noqa: F401  (the package's public version)
 
 GYM_ID = "coopdrive/SingleEgo-v0"
 

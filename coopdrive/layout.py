@@ -1,5 +1,5 @@
-"""Feature layouts of the RSU agent's observation: the contract between the
-environment that fills them and every RSU policy that reads them.
+"""Feature layouts of the agents' observations: the contract between the environment
+that fills them, every policy that reads them and the driving logs that store them.
 
 The RSU frame has its origin at the RSU's mast and the world's axes (x east, y north),
 so distances and velocities need no rotation and a learned policy sees the same frame
@@ -45,3 +45,8 @@ class EgoFeature(enum.IntEnum):
 MAX_AGE_S = 60.0  # [s] cap on the age features, so the observation space is bounded
 ROUTE_POINTS = 20  # points of each ego's route ahead, ``rsu_obs["routes"]`` (E_max, ROUTE_POINTS, 2)
 ROUTE_SPACING_M = 2.5  # [m] between consecutive route points (50 m of route ahead)
+
+# The ego's MAP lanes, ``ego_obs["map"]`` (MAP_LANES, MAP_POINTS, 2) in the ego frame [m],
+# stored as such in a log's ``map_lanes``; OmniV2X's default ``lane_points`` is MAP_POINTS.
+MAP_LANES = 32  # [1] lane slots; ``ego_obs["map_mask"]`` (MAP_LANES,) bool marks the real ones
+MAP_POINTS = 20  # [1] points per lane polyline, evenly spaced along the lane

@@ -48,7 +48,7 @@ class PlannerConfig:
     max_objects: int = 16  # token budget: at most this many real V2X objects per sample
     max_lanes: int = 32  # token budget: at most this many real lanes per sample
     use_map: bool = False  # build the lane encoder and its reconstruction head
-    lane_points: int = 10  # Np: points per lane polyline
+    lane_points: int = 20  # Np: points per lane polyline (the gym's MAP lanes and logs carry 20)
     infra_layers: int = 1  # layers of the lightweight transformer over objects (+ lanes)
     infra_heads: int = 4  # heads of that transformer
     pos_scale_m: float = 50.0  # m, divides positions and sizes of objects and lanes

@@ -83,11 +83,11 @@ class EnvEpisodeSource:
                 prio = rs.track_priorities(tracks, actions[rsu_name]) if rsu_name in actions else None
                 parts.append(track_list(tracks, k, float(snap.time_s), prio))
             out.update({
-                "sdsm_frames": list(ob.sdsm_frames), "v2x_tokens": obs["v2x"], "v2x_mask": obs["v2x_mask"].astype(bool),
+                "sdsm_frames": list(ob.sdsm_frames), "v2x_tokens": obs["v2x"], "v2x_mask": obs["v2x_mask"],
                 "rsu_tracks": merge_tracks(parts),
             })
         if env.map_frame is not None:
-            out.update({"map_lanes": obs["map"], "map_mask": obs["map_mask"].astype(bool)})
+            out.update({"map_lanes": obs["map"], "map_mask": obs["map_mask"]})
         return out
 
 

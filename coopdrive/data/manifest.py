@@ -25,7 +25,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
-from coopdrive import __version__
+from coopdrive.version import __version__
 from coopdrive.data import schema as S
 from coopdrive.data.atomic import atomic_write_text
 

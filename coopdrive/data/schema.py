@@ -55,6 +55,7 @@ import json
 
 import pyarrow as pa
 
+from coopdrive.layout import MAP_LANES, MAP_POINTS
 from coopdrive.v2x.send_path import TRACK_FIELDS as SEND_TRACK_FIELDS
 
 SCHEMA_VERSION = 1  # bump on any change of columns, types or meaning
@@ -64,8 +65,7 @@ NAV_COMMANDS = 3  # 0 left, 1 straight, 2 right
 POSE_DIM = 3  # [x, y, heading]
 V2X_TOKENS = 16  # M: object tokens per row
 V2X_TOKEN_DIM = 13  # [x, y, z, l, w, h, sin, cos, vx, vy, c_veh, c_ped, c_cyc]
-MAP_LANES = 32  # Nl: lanes per row
-MAP_POINTS = 20  # Np: points per lane polyline
+# Nl lanes per row of Np points each: the ego observation's MAP layout (coopdrive.layout)
 HORIZON = 6  # plan steps, 0.5 s apart (3 s)
 ROUTE_POINTS = 40  # points of the route centreline ahead
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from coopdrive.layout import MAP_LANES, MAP_POINTS
 from coopdrive.sensors.camera import FrontCamera
 from coopdrive.sensors.config import GnssConfig
 from coopdrive.sensors.gnss import Gnss, GnssFix
@@ -24,8 +25,6 @@ from coopdrive.v2x.messages import MapMessage, Sdsm
 from coopdrive.v2x.sdsm import decode_sdsm
 from coopdrive.v2x.tokens import object_tokens
 
-MAP_LANES = 32  # [1] lane slots in the ``map`` observation
-MAP_POINTS = 20  # [1] points per lane polyline
 
 
 class Onboard:
@@ -104,9 +103,9 @@ class Onboard:
             "camera": np.stack(frames),  # (2, 3, H, W) uint8, t-0.5 s then t
             "nav": np.int64(nav),
             "v2x": v2x.astype(np.float32),  # (16, 13)
-            "v2x_mask": mask.astype(np.int8),  # (16,)
+            "v2x_mask": mask.astype(bool),  # (16,) True = a real object
             "map": lanes.astype(np.float32),  # (32, 20, 2)
-            "map_mask": lane_mask.astype(np.int8),  # (32,)
+            "map_mask": lane_mask.astype(bool),  # (32,) True = a real lane
         }
         if speed_mps is not None:
             obs["speed"] = np.array([speed_mps], dtype=np.float32)

@@ -32,10 +32,10 @@ from pettingzoo import ParallelEnv
 from coopdrive.environment.context import ROUTE_AHEAD_POINTS, ROUTE_AHEAD_SPACING_M, EgoContext, VisibleObjects
 from coopdrive.geometry import box_corners, rotate, world_to_frame, wrap_angle
 from coopdrive.environment.broadcast import ego_bsm, map_message
-from coopdrive.environment.onboard import MAP_LANES, MAP_POINTS, Onboard
+from coopdrive.environment.onboard import Onboard
 from coopdrive.environment.roadside import MAX_TRACKS, Roadside, routes_ahead
 from coopdrive.environment.seeds import episode_seeds, world_seed
-from coopdrive.layout import MAX_AGE_S, ROUTE_POINTS, EgoFeature, TrackFeature
+from coopdrive.layout import MAP_LANES, MAP_POINTS, MAX_AGE_S, ROUTE_POINTS, EgoFeature, TrackFeature
 from coopdrive.metrics.outcome import ego_done, judge_crash
 from coopdrive.metrics.rewards import TERMS, TTC_HORIZON_S, comfort_terms, time_to_collision
 from coopdrive.scenario import ScenarioConfig, load_scenario
@@ -57,6 +57,11 @@ ACTION_HIGH = np.array([20.0, 10.0], dtype=np.float32)  # 20 m per 0.5 s = 40 m/
 STATE_ROWS = 64  # road users in ``state()``
 STATE_FEATURES = 9  # x, y, vx, vy, sin, cos, length, width, class
 HIDDEN_RADIUS_M = 40.0  # [m] road users this close to an ego count for "hidden but tracked"
+
+
+def _mask_space(n: int) -> spaces.Box:
+    """(n,) bool, True = a real entry: masks reach the planner as the bool it takes."""
+    return spaces.Box(0, 1, (n,), np.bool_)
 
 
 class CoopDriveEnv(ParallelEnv):
@@ -106,9 +111,9 @@ class CoopDriveEnv(ParallelEnv):
                 "camera": spaces.Box(0, 255, (2, 3, c.height, c.width), np.uint8),
                 "nav": spaces.Discrete(3),
                 "v2x": spaces.Box(-np.inf, np.inf, (sc.tokens.max_tokens, 13), np.float32),
-                "v2x_mask": spaces.MultiBinary(sc.tokens.max_tokens),
+                "v2x_mask": _mask_space(sc.tokens.max_tokens),
                 "map": spaces.Box(-np.inf, np.inf, (MAP_LANES, MAP_POINTS, 2), np.float32),
-                "map_mask": spaces.MultiBinary(MAP_LANES),
+                "map_mask": _mask_space(MAP_LANES),
             }
             if self.observe_speed:
                 keys["speed"] = spaces.Box(0.0, 40.0, (1,), np.float32)
@@ -116,9 +121,9 @@ class CoopDriveEnv(ParallelEnv):
         e = len(self.ego_names)
         return spaces.Dict({
             "tracks": spaces.Box(-np.inf, np.inf, (MAX_TRACKS, len(TrackFeature)), np.float32),
-            "tracks_mask": spaces.MultiBinary(MAX_TRACKS),
+            "tracks_mask": _mask_space(MAX_TRACKS),
             "egos": spaces.Box(-np.inf, np.inf, (e, len(EgoFeature)), np.float32),
-            "egos_mask": spaces.MultiBinary(e),
+            "egos_mask": _mask_space(e),
             "routes": spaces.Box(-np.inf, np.inf, (e, ROUTE_POINTS, 2), np.float32),
         })
 

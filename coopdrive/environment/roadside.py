@@ -89,7 +89,7 @@ class Roadside:
     def observation(self, now_s: float, ego_names: tuple[str, ...], routes_ahead: np.ndarray) -> dict[str, np.ndarray]:
         """The RSU agent's observation (layout in :mod:`coopdrive.layout`), RSU frame."""
         tracks_obs = np.zeros((MAX_TRACKS, len(TrackFeature)), np.float32)
-        tracks_mask = np.zeros(MAX_TRACKS, np.int8)
+        tracks_mask = np.zeros(MAX_TRACKS, bool)
         t = self.confirmed()
         if t is not None and len(t):
             slot = self._assign_slots(t)
@@ -111,9 +111,9 @@ class Roadside:
                 sent = self.last_sent.get(tid)
                 row[TrackFeature.SINCE_SENT] = MAX_AGE_S if sent is None else min(now_s - sent, MAX_AGE_S)
                 row[TrackFeature.AGE] = min(float(t.age_s[j]), MAX_AGE_S)
-                tracks_mask[k] = 1
+                tracks_mask[k] = True
         egos = np.zeros((len(ego_names), len(EgoFeature)), np.float32)
-        egos_mask = np.zeros(len(ego_names), np.int8)
+        egos_mask = np.zeros(len(ego_names), bool)
         for e, name in enumerate(ego_names):
             if name not in self.ego_bsm:
                 continue
@@ -122,7 +122,7 @@ class Roadside:
             speed = bsm.speed_mps or 0.0
             egos[e] = (*(xy - self.position), speed * np.cos(heading), speed * np.sin(heading),
                        np.sin(heading), np.cos(heading), min(now_s - arrival, MAX_AGE_S))
-            egos_mask[e] = 1
+            egos_mask[e] = True
         routes = (routes_ahead - self.position).astype(np.float32) * egos_mask[:, None, None]
         return {"tracks": tracks_obs, "tracks_mask": tracks_mask, "egos": egos, "egos_mask": egos_mask,
                 "routes": routes}

@@ -28,10 +28,10 @@ import numpy as np
 
 from coopdrive.geometry import polygon_area, ray_hits, rotate, unit, world_to_frame
 from coopdrive.sensors.config import CameraConfig
-from coopdrive.sensors.ground import GroundLabel, GroundMap, GroundTexture
+from coopdrive.sensors.ground import GroundLabel, GroundTexture
 from coopdrive.sim.truth import ObjectClass, Occluder, Snapshot
 
-__all__ = ["CameraFrame", "FrontCamera", "GroundMap", "GroundTexture"]
+__all__ = ["CameraFrame", "FrontCamera", "GroundTexture"]
 
 # Colours (RGB 0..255) of the rendered world.
 GROUND_RGB = {GroundLabel.OFF_ROAD: (96, 112, 74), GroundLabel.ROAD: (72, 72, 76),

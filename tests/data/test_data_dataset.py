@@ -35,8 +35,11 @@ def test_map_lanes_resampled_to_the_planner_lane_points(v2x_log):
     item = ds[3]
     assert tuple(item["map"].shape) == (32, 10, 2) and int(item["map_mask"].sum()) == 8
     batch = next(iter(DataLoader(ds, batch_size=4)))
-    model = omniv2x.build_planner("small", use_map=True)
+    model = omniv2x.build_planner("small", use_map=True, lane_points=10)
     assert validate_batch(batch, model.cfg) == 4 and torch.isfinite(model.loss(batch)["loss"])
+    # as logged, the lanes fit the planner's default lane points: no resampling needed
+    as_logged = next(iter(DataLoader(LogDataset(v2x_log, split="all", use_map=True), batch_size=4)))
+    assert validate_batch(as_logged, omniv2x.build_planner("small", use_map=True).cfg) == 4
     lanes = np.zeros((2, 20, 2), np.float32)
     lanes[0, :, 0] = np.linspace(0, 19, 20) ** 2 / 19  # uneven spacing along x
     out = resample_lanes(lanes, np.array([True, False]), 5)

@@ -19,6 +19,7 @@ from coopdrive.data.shards import encode_table
 from coopdrive.data.sources import EpisodeSpec
 from coopdrive.data.synthetic import SyntheticSource
 from coopdrive.data.targets import finalise_targets
+from coopdrive.v2x.send_path import TRACK_FIELDS as SEND_TRACK_FIELDS
 
 
 @pytest.fixture(scope="module")
@@ -102,9 +103,10 @@ def test_check_row_names_the_column(rows, mutate, message):
         check_row(row)
 
 
-def test_tracks_column_from_a_trackset_keeps_confirmed_tracks():
-    from coopdrive.data.emit import merge_tracks, tracks_column
+def test_rsu_tracks_from_a_trackset_keep_confirmed_tracks_as_sent():
+    from coopdrive.data.emit import merge_tracks
     from coopdrive.tracking import TrackSet
+    from coopdrive.v2x.send_path import track_list
 
     n = 3
     ts = TrackSet(
@@ -114,10 +116,12 @@ def test_tracks_column_from_a_trackset_keeps_confirmed_tracks():
         position_cov=np.zeros((n, 2, 2)), velocity_cov=np.zeros((n, 2, 2)), position_sigma=np.full((n, 2), 0.2),
         speed_sigma=np.full(n, 0.3), heading_sigma=np.full(n, 0.05), size_sigma=np.zeros((n, 3)),
         hits=np.full(n, 5), age_s=np.full(n, 3.0), time_since_update_s=np.zeros(n), truth_id=np.arange(n))
-    col = merge_tracks([tracks_column(ts, 0, 2.0, priority=[0.9, 0.5, 0.1]), tracks_column(ts, 1, 1.5)])
+    col = merge_tracks([track_list(ts, 0, 2.0, priority=[0.9, 0.5, 0.1]), track_list(ts, 1, 1.5)])
     assert col["track_id"].tolist() == [4, 6, 4, 6] and col["rsu"].tolist() == [0, 0, 1, 1]
     assert col["priority"][:2].tolist() == pytest.approx([0.9, 0.1]) and np.isnan(col["priority"][2:]).all()
     assert {k: v.dtype for k, v in col.items()}["x"] == np.float64
+    # the log stores a track list at the precision it was sent with
+    assert [(k, col[k].dtype) for k, _ in S.TRACK_FIELDS] == [(k, np.dtype(d)) for k, d in SEND_TRACK_FIELDS]
     row = dict(finalise_targets(SyntheticSource(steps=2)(EpisodeSpec("syn", 5, 0, {})))[0], rsu_tracks=col)
     check_row(row)
     assert rows_to_table([row])["rsu_tracks"].to_pylist()[0][1]["y"] == 6.0

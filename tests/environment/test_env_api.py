@@ -71,3 +71,22 @@ def test_spaces_are_fixed_and_cached():
     obs, _ = with_speed.reset(seed=0)
     assert obs["ego_0"]["speed"].shape == (1,) and obs["ego_0"]["speed"][0] > 0
     np.testing.assert_array_equal(env.action_space("rsu_0").low, np.zeros(32, np.float32))
+
+
+def test_masks_are_bool_and_map_lanes_fit_the_planner_default():
+    from omniv2x.config import PlannerConfig
+
+    from coopdrive.data import schema
+    from coopdrive.layout import MAP_POINTS
+
+    env = coopdrive.parallel_env("intersection-occluded", overrides=("map_rate_hz=1.0", *SHORT))
+    obs, _ = env.reset(seed=0)
+    obs, *_ = env.step({a: env.action_space(a).sample() * 0 for a in env.agents})
+    masks = [(agent, key) for agent in obs for key in obs[agent] if key.endswith("_mask")]
+    assert {key for _, key in masks} == {"v2x_mask", "map_mask", "tracks_mask", "egos_mask"}
+    for agent, key in masks:
+        assert obs[agent][key].dtype == np.bool_, (agent, key)
+        assert env.observation_space(agent)[key].dtype == np.bool_, (agent, key)
+        assert env.observation_space(agent)[key].contains(obs[agent][key]), (agent, key)
+    assert obs["ego_0"]["map_mask"].any()  # a MAP arrived, so the lane count below is a real one
+    assert obs["ego_0"]["map"].shape[1] == MAP_POINTS == schema.MAP_POINTS == PlannerConfig().lane_points

@@ -29,9 +29,9 @@ def _ctx(speed: float = 8.0, visible: VisibleObjects | None = None):
 
 def _obs(tokens: list[list[float]] = ()):
     v2x = np.zeros((16, 13), np.float32)
-    mask = np.zeros(16, np.int8)
+    mask = np.zeros(16, bool)
     for k, t in enumerate(tokens):
-        v2x[k], mask[k] = t, 1
+        v2x[k], mask[k] = t, True
     return {"v2x": v2x, "v2x_mask": mask}
 
 

@@ -4,9 +4,10 @@ import numpy as np
 import pytest
 
 from coopdrive.config import ConfigError
-from coopdrive.sensors.camera import CameraFrame, FrontCamera, GroundMap
+from coopdrive.sensors.camera import CameraFrame, FrontCamera
 from coopdrive.sensors.config import CameraConfig
 from coopdrive.sensors.ground import GroundLabel, GroundTexture
+from coopdrive.sim.truth import GroundMap
 
 ORIGIN, EAST = np.array([0.0, 0.0]), 0.0
 
