@@ -8,8 +8,9 @@
 The parts, in data-flow order (see README.md): ``coopdrive.sim`` (the world on
 highway-env), ``coopdrive.sensors`` and ``coopdrive.tracking`` (RSU perception, the
 ego's camera and GNSS), ``coopdrive.v2x`` (SDSM/BSM/MAP codec and the channel),
-``coopdrive.environment`` (the agents' env), ``coopdrive.policies``, ``coopdrive.data``
-(driving logs) and ``coopdrive.config`` (presets). The planner is the package ``omniv2x``.
+``coopdrive.metrics`` (rewards, episode outcome, detector AP), ``coopdrive.environment``
+(the agents' env), ``coopdrive.policies``, ``coopdrive.data`` (driving logs) and
+``coopdrive.config`` (presets). The layers are import-linter contracts in pyproject.toml. The planner is the package ``omniv2x``.
 The environment constructors import lazily so ``import coopdrive`` stays cheap.
 """
 

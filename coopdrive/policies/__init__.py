@@ -1,6 +1,9 @@
 """Policies for the gym's agents, registered by name and built from agent presets.
 
 Importing this package registers every built-in policy (see :mod:`.registry`).
+:class:`.team.PolicyTeam` drives every agent of an env with presets;
+:class:`.single_ego.SingleEgoEnv` is the single-ego Gymnasium view whose other agents
+follow presets. Policies sit above the environment: the env never imports them.
 """
 
 from coopdrive.policies import ego, expert, rsu  # noqa: F401  (registers the built-in policies)

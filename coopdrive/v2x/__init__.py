@@ -10,7 +10,9 @@ What the env calls (each module documents its part):
 - :func:`coopdrive.v2x.sdsm.decode_sdsm` - frame bytes -> :class:`~coopdrive.v2x.messages.Sdsm`;
 - :func:`coopdrive.v2x.tokens.object_tokens` - decoded SDSMs + the ego's (noisy) pose ->
   (M, 13) tokens and mask;
-- :func:`coopdrive.v2x.mapdata.lane_polylines` - a MAP -> (Nl, Np, 2) lanes and mask.
+- :func:`coopdrive.v2x.mapdata.lane_polylines` - a MAP -> (Nl, Np, 2) lanes and mask;
+- :mod:`coopdrive.v2x.send_path` - the RSU -> ego send path (track list, ordering, SDSM
+  objects, replay context) that the env's RSUs and the log replay share.
 
 Settings live in :mod:`coopdrive.v2x.config`; every error is a
 :class:`coopdrive.v2x.errors.V2XError` naming the field.
