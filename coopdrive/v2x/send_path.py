@@ -55,7 +55,6 @@ TRACK_FIELDS: tuple[tuple[str, type], ...] = (
     ("since_update_s", np.float32),  # [s] since its last detection
     ("priority", np.float32),  # the RSU policy's action for the track; NaN when none was given
 )
-CONFIRMED = 1  # coopdrive.tracking.TrackStatus.CONFIRMED: only confirmed tracks are sent
 
 
 def rsu_source_id(index: int) -> bytes:
@@ -113,8 +112,11 @@ def track_list(tracks: Any, rsu: int, send_time_s: float, priority: Sequence[flo
     ``priority``: the RSU policy's action per track (same order), NaN when absent;
     ``z``: track heights above the ground plane [m] (the tracker is planar).
     """
+    from coopdrive.tracking import TrackStatus  # (lazily: reading a log needs no tracker)
+
     n = len(tracks.ids)
-    keep = np.ones(n, bool) if getattr(tracks, "status", None) is None else np.asarray(tracks.status) == CONFIRMED
+    status = getattr(tracks, "status", None)
+    keep = np.ones(n, bool) if status is None else np.asarray(status) == TrackStatus.CONFIRMED  # only these are sent
     if not keep.any():
         return {name: np.zeros(0, dtype=dtype) for name, dtype in TRACK_FIELDS}
     prio = np.full(n, np.nan) if priority is None else np.asarray(priority, dtype=np.float64)
