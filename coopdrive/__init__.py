@@ -8,12 +8,13 @@
 The parts, in data-flow order (see README.md): ``coopdrive.sim`` (the world on
 highway-env), ``coopdrive.sensors`` and ``coopdrive.tracking`` (RSU perception, the
 ego's camera and GNSS), ``coopdrive.v2x`` (SDSM/BSM/MAP codec and the channel),
-``coopdrive.environment`` (the agents' env), ``coopdrive.policies``, ``coopdrive.data``
-(driving logs) and ``coopdrive.config`` (presets). The planner is the package ``omniv2x``.
+``coopdrive.metrics`` (rewards, episode outcome, detector AP), ``coopdrive.environment``
+(the agents' env), ``coopdrive.policies``, ``coopdrive.data`` (driving logs) and
+``coopdrive.config`` (presets). The layers are import-linter contracts in pyproject.toml. The planner is the package ``omniv2x``.
 The environment constructors import lazily so ``import coopdrive`` stays cheap.
 """
 
-__version__ = "0.1.0"
+from coopdrive.version import __version__  # noqa: F401  (the package's public version)
 
 GYM_ID = "coopdrive/SingleEgo-v0"
 
@@ -35,7 +36,7 @@ def env(scenario: str = "intersection-occluded", **kwargs):
 
 def gym_env(scenario: str = "intersection-occluded", rsu: str = "risk", **kwargs):
     """The single-ego Gymnasium env: ego_0 learns, RSUs follow the ``rsu`` policy preset."""
-    from coopdrive.environment.single import SingleEgoEnv
+    from coopdrive.policies.single_ego import SingleEgoEnv
 
     return SingleEgoEnv(scenario, rsu, **kwargs)
 
@@ -48,7 +49,7 @@ def _register_with_gymnasium() -> None:
     except ImportError:  # gymnasium is a dependency; tolerate odd installs
         return
     if GYM_ID not in gymnasium.registry:
-        gymnasium.register(id=GYM_ID, entry_point="coopdrive.environment.single:SingleEgoEnv")
+        gymnasium.register(id=GYM_ID, entry_point="coopdrive.policies.single_ego:SingleEgoEnv")
 
 
 _register_with_gymnasium()

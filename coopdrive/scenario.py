@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from coopdrive.config import ConfigError, check, from_toml_data, preset_names, read_toml, resolve_preset, with_overrides
-from coopdrive.rewards import RewardConfig
+from coopdrive.metrics.rewards import RewardConfig
 from coopdrive.sensors.config import CameraConfig, GnssConfig, RsuSensorConfig, TrackerConfig
 from coopdrive.sim.config import EgoConfig, NetworkKind, OccluderConfig, TrafficConfig, VruConfig, WorldConfig
 from coopdrive.v2x.config import ChannelConfig, SdsmConfig, TokenConfig

@@ -33,10 +33,12 @@ from coopdrive.environment.context import ROUTE_AHEAD_POINTS, ROUTE_AHEAD_SPACIN
 from coopdrive.geometry import box_corners, rotate, world_to_frame, wrap_angle
 from coopdrive.environment.broadcast import ego_bsm, map_message
 from coopdrive.environment.checks import checked_action, checked_seed
-from coopdrive.environment.onboard import MAP_LANES, MAP_POINTS, Onboard
+from coopdrive.environment.onboard import Onboard
 from coopdrive.environment.roadside import MAX_TRACKS, Roadside, routes_ahead
-from coopdrive.layout import MAX_AGE_S, ROUTE_POINTS, EgoFeature, TrackFeature
-from coopdrive.rewards import TERMS, TTC_HORIZON_S, at_fault, comfort_terms, time_to_collision
+from coopdrive.environment.seeds import episode_seeds
+from coopdrive.layout import MAP_LANES, MAP_POINTS, MAX_AGE_S, ROUTE_POINTS, EgoFeature, TrackFeature
+from coopdrive.metrics.outcome import ego_done, judge_crash
+from coopdrive.metrics.rewards import TERMS, TTC_HORIZON_S, comfort_terms, time_to_collision
 from coopdrive.scenario import ScenarioConfig, load_scenario
 from coopdrive.sensors.camera import FrontCamera
 from coopdrive.sensors.ground import GroundTexture
@@ -56,6 +58,11 @@ ACTION_HIGH = np.array([20.0, 10.0], dtype=np.float32)  # 20 m per 0.5 s = 40 m/
 STATE_ROWS = 64  # road users in ``state()``
 STATE_FEATURES = 9  # x, y, vx, vy, sin, cos, length, width, class
 HIDDEN_RADIUS_M = 40.0  # [m] road users this close to an ego count for "hidden but tracked"
+
+
+def _mask_space(n: int) -> spaces.Box:
+    """(n,) bool, True = a real entry: masks reach the planner as the bool it takes."""
+    return spaces.Box(0, 1, (n,), np.bool_)
 
 
 class CoopDriveEnv(ParallelEnv):
@@ -105,9 +112,9 @@ class CoopDriveEnv(ParallelEnv):
                 "camera": spaces.Box(0, 255, (2, 3, c.height, c.width), np.uint8),
                 "nav": spaces.Discrete(3),
                 "v2x": spaces.Box(-np.inf, np.inf, (sc.tokens.max_tokens, 13), np.float32),
-                "v2x_mask": spaces.MultiBinary(sc.tokens.max_tokens),
+                "v2x_mask": _mask_space(sc.tokens.max_tokens),
                 "map": spaces.Box(-np.inf, np.inf, (MAP_LANES, MAP_POINTS, 2), np.float32),
-                "map_mask": spaces.MultiBinary(MAP_LANES),
+                "map_mask": _mask_space(MAP_LANES),
             }
             if self.observe_speed:
                 keys["speed"] = spaces.Box(0.0, 40.0, (1,), np.float32)
@@ -115,9 +122,9 @@ class CoopDriveEnv(ParallelEnv):
         e = len(self.ego_names)
         return spaces.Dict({
             "tracks": spaces.Box(-np.inf, np.inf, (MAX_TRACKS, len(TrackFeature)), np.float32),
-            "tracks_mask": spaces.MultiBinary(MAX_TRACKS),
+            "tracks_mask": _mask_space(MAX_TRACKS),
             "egos": spaces.Box(-np.inf, np.inf, (e, len(EgoFeature)), np.float32),
-            "egos_mask": spaces.MultiBinary(e),
+            "egos_mask": _mask_space(e),
             "routes": spaces.Box(-np.inf, np.inf, (e, ROUTE_POINTS, 2), np.float32),
         })
 
@@ -135,13 +142,12 @@ class CoopDriveEnv(ParallelEnv):
 
     # ------------------------------------------------------------------ reset
     def reset(self, seed: int | None = None, options: dict | None = None):
-        seq = np.random.SeedSequence(checked_seed(seed))
-        world_seed, sense, radio, gnss, camera = seq.spawn(5)
-        self.snapshot = self.world.reset(int(world_seed.generate_state(1)[0]))
-        self.rng_sense = np.random.default_rng(sense)
-        self.rng_gnss = np.random.default_rng(gnss)
-        self.rng_camera = np.random.default_rng(camera)
-        self.channel = Channel(self.scenario.channel, np.random.default_rng(radio))
+        seeds = episode_seeds(checked_seed(seed))
+        self.snapshot = self.world.reset(seeds.world_int())
+        self.rng_sense = np.random.default_rng(seeds.sense)
+        self.rng_gnss = np.random.default_rng(seeds.gnss)
+        self.rng_camera = np.random.default_rng(seeds.camera)
+        self.channel = Channel(self.scenario.channel, np.random.default_rng(seeds.radio))
         self.agents = list(self.possible_agents)
         self.done_egos: set[str] = set()
         self.crashed: set[str] = set()  # egos whose collision was already rewarded
@@ -279,13 +285,13 @@ class CoopDriveEnv(ParallelEnv):
             jerk, lateral = comfort_terms(speeds, yaw, FRAME_DT_S)
             ttc = time_to_collision(self.snapshot, row)
             self.ttc[name] = ttc
-            new_crash = status.crashed and name not in self.crashed
+            new_crash, blamed = judge_crash(self.snapshot, row, status, name in self.crashed)
             if status.crashed:
                 self.crashed.add(name)
             terms = {
                 "progress": status.progress_m - self.progress[name],
                 "collision": float(new_crash),
-                "at_fault": float(new_crash and at_fault(self.snapshot, row, status.hit)),
+                "at_fault": float(blamed),
                 "off_road": float(status.off_road),
                 "jerk": jerk,
                 "lateral_accel": lateral,
@@ -294,7 +300,7 @@ class CoopDriveEnv(ParallelEnv):
             self.progress[name] = status.progress_m
             terms_of[name] = terms
             rewards[name] = rw.weighted(terms)
-            terminations[name] = bool(status.crashed or status.off_road or status.arrived)
+            terminations[name] = ego_done(status)
             truncations[name] = bool(timeout and not terminations[name])
         live = [n for n in terms_of]
         team = float(np.mean([rewards[n] for n in live])) if live else 0.0
