@@ -1,7 +1,7 @@
 """Collection throughput: samples/s with 1 and 2 workers (the scaling ratio), bytes per
 sample, and the writer's share of the workers' time, measured in the same run.
 
-    python benchmarks/collect.py            # 40 episodes per configuration
+    python benchmarks/collect.py            # 24 episodes per configuration
     python benchmarks/collect.py --quick    # 12 episodes per configuration
     python benchmarks/collect.py --json     # last line: one JSON object
 

@@ -1,6 +1,7 @@
 """OmniV2X: a generative planner for V2X cooperative driving (torch only).
 
-Builds on the paper in shared/reference/omniv2x-paper.tex, Sec. III. This package never
+Builds on "OmniV2X: A Generative Foundation Planner for Efficient End-to-End Cooperative
+Driving" (Peng et al., arXiv:2606.21165), Sec. III. This package never
 imports the simulator (`coopdrive`): it trains on any data that yields its batch tensors
 (documented in omniv2x/context.py).
 

@@ -28,7 +28,7 @@ from torch import nn
 from coopdrive.data.atomic import atomic_write_bytes, atomic_write_text, remove_stale_temps
 from coopdrive.data.manifest import ShardRecord, load_manifest
 from coopdrive.data.rows import camera_to_numpy
-from coopdrive.data.shards import check_shard, read_shard
+from coopdrive.data.shards import check_camera_layout, check_shard, read_shard
 
 FEATURES_DIR = ".features"
 META_NAME = "meta.json"
@@ -124,6 +124,7 @@ def precompute_features(log_dir: str | Path, backbone: nn.Module, *, dtype: str 
             if verify:
                 check_shard(log_dir, record, camera_shape=manifest.camera_shape)
             table = read_shard(log_dir, record, columns=["camera"])
+            check_camera_layout(record.file, table.schema, manifest.camera_shape)
             feats = _features_of(backbone, camera_to_numpy(table["camera"], manifest.camera_shape),
                                  batch_size, dtype)
             buf = io.BytesIO()

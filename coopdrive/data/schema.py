@@ -1,9 +1,9 @@
 """The driving-log row contract: one pyarrow schema, one row per (ego, policy step).
 
 A row is what one ego saw and did at one policy step (0.5 s), plus the references the
-open-loop metrics need (spec/metrics.md). Frames: *world* = x east, y north [m],
-heading counter-clockwise from east [rad]; *ego* = x forward, y left [m] at the row's
-time. Fixed shapes come from the constants below and are also written into the
+open-loop metrics need (L2 at 1/2/3 s, collision with future boxes). Frames: *world* =
+x east, y north [m], heading counter-clockwise from east [rad]; *ego* = x forward, y left
+[m] at the row's time. Fixed shapes come from the constants below and are also written into the
 manifest and the Parquet schema metadata, so the shards open with no project code.
 
 | column | arrow type | unit | frame | meaning |

@@ -15,8 +15,8 @@ Infos hold only numbers and arrays, with the same keys at reset and at every ste
 TorchRL's PettingZooWrapper can stack them.
 
 Agents: ``ego_0..`` and ``rsu_0..`` as the scenario defines (``possible_agents`` fixed).
-Observations, actions and the per-agent spaces are documented in the README
-("The environment"); the RSU layouts are in :mod:`coopdrive.layout`.
+Observations, actions and the per-agent spaces are documented in docs/env.md; the RSU
+layouts are in :mod:`coopdrive.layout`.
 """
 
 from __future__ import annotations

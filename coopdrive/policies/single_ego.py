@@ -13,7 +13,9 @@ from typing import Any
 import gymnasium
 import numpy as np
 
+from coopdrive.environment.checks import checked_seed
 from coopdrive.environment.parallel import CoopDriveEnv
+from coopdrive.environment.seeds import policy_streams
 from coopdrive.policies import make_agent
 
 
@@ -34,11 +36,13 @@ class SingleEgoEnv(gymnasium.Env):
         self._obs: dict[str, Any] = {}
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        seed = checked_seed(seed)  # before Gymnasium's own check, so bad seeds read as in the multi-agent env
         super().reset(seed=seed)
         self._obs, infos = self.multi.reset(seed=seed, options=options)
-        # The RSU and other-ego policies draw from a stream of the same seed, so an
-        # episode is fixed by its seed alone.
-        streams = np.random.SeedSequence(seed).spawn(1 + len(self.rsu_policies) + len(self.others))[1:]
+        # The RSU and other-ego policies draw from the policy streams of the same seed (as
+        # PolicyTeam's do), so an episode is fixed by its seed alone.
+        n = len(self.rsu_policies) + len(self.others)
+        streams = policy_streams(seed, n) if seed is not None else np.random.SeedSequence().spawn(n)
         for policy, stream in zip([*self.rsu_policies.values(), *self.others.values()], streams):
             policy.reset(np.random.default_rng(stream))
         return self._obs[self.learner], infos[self.learner]
