@@ -35,7 +35,7 @@ def test_box_corners_match_snapshot_corners():
     n = 5
     snap = Snapshot(0.0, np.arange(n), np.zeros(n, np.int8), rng.normal(size=(n, 2)), rng.normal(size=n),
                     np.zeros((n, 2)), rng.uniform(1, 5, n), rng.uniform(1, 2, n), np.ones(n), ())
-    np.testing.assert_allclose(g.box_corners(snap.position, snap.heading, snap.length, snap.width), snap.corners())
+    np.testing.assert_array_equal(g.box_corners(snap.position, snap.heading, snap.length, snap.width), snap.corners())
     assert np.all(g.polygon_area(snap.corners()) > 0)  # counter-clockwise
 
 
@@ -130,3 +130,65 @@ def test_curve_speeds_take_the_bend_at_the_lateral_limit_and_brake_for_it_in_tim
     assert np.all(np.isinf(g.curve_speeds(np.vstack([line, line[-1:], line[-1:]]), 3.0, 2.0)))
     # a tighter bend is taken slower
     assert g.curve_speeds(_turn(5.0), 3.0, 2.0).min() < g.curve_speeds(_turn(20.0), 3.0, 2.0).min()
+
+
+def test_ego_frame_round_trip_and_plan_displacements():
+    pose, heading = np.array([10.0, -4.0]), 0.7
+    pts = np.random.default_rng(0).normal(size=(5, 2)) * 10
+    np.testing.assert_allclose(g.frame_to_world(g.world_to_frame(pts, pose, heading), pose, heading), pts, atol=1e-12)
+    ahead = g.frame_to_world(np.array([1.0, 0.0]), pose, heading) - pose
+    np.testing.assert_allclose(ahead, [np.cos(heading), np.sin(heading)], atol=1e-12)
+    # the ego frame is the rotation by -heading: the same numbers as rotate(..., -heading)
+    np.testing.assert_array_equal(g.world_to_frame(pts, pose, heading), g.rotate(pts - pose, -heading))
+    disp = np.array([[1.0, 0.0], [1.0, 0.5], [0.5, 0.5]])
+    np.testing.assert_allclose(g.displacements_to_waypoints(disp), [[1.0, 0.0], [2.0, 0.5], [2.5, 1.0]])
+    np.testing.assert_allclose(g.waypoints_to_displacements(g.displacements_to_waypoints(disp)), disp)
+
+
+def test_wrap_angle_gives_a_float_for_a_scalar():
+    assert isinstance(g.wrap_angle(3 * np.pi), float) and g.wrap_angle(3 * np.pi) == pytest.approx(-np.pi)
+    assert g.wrap_angle(np.array([0.5])).shape == (1,)
+
+
+def test_paired_and_all_pairs_overlap_agree():
+    rng = np.random.default_rng(3)
+    n = 40
+    a = g.box_corners(rng.uniform(-5, 5, (n, 2)), rng.uniform(-3, 3, n), rng.uniform(1, 5, n), rng.uniform(0.5, 2, n))
+    b = g.box_corners(rng.uniform(-5, 5, (n, 2)), rng.uniform(-3, 3, n), rng.uniform(1, 5, n), rng.uniform(0.5, 2, n))
+    paired = g.paired_boxes_overlap(a, b)
+    np.testing.assert_array_equal(paired, np.diag(g.boxes_overlap(a, b)))
+    np.testing.assert_array_equal(paired, g.convex_overlap(a, b))  # the general polygon test agrees on boxes
+    assert 0 < paired.sum() < n  # both outcomes occur
+
+
+def test_points_in_convex_on_the_edge_and_with_tolerance():
+    square = np.array([[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]])  # counter-clockwise
+    pts = np.array([[0.0, 0.0], [1.0, 0.0], [1.0 + 1e-12, 0.0], [2.0, 0.0]])
+    np.testing.assert_array_equal(g.points_in_convex(pts, square), [True, True, False, False])
+    np.testing.assert_array_equal(g.points_in_convex(pts, square, tolerance=1e-9), [True, True, True, False])
+
+
+def test_projection_onto_a_polyline_one_point_or_many():
+    line = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]])
+    arc = g.polyline_arclength(line)
+    np.testing.assert_array_equal(arc, [0.0, 10.0, 20.0])
+    s, lat = g.project_on_polyline(np.array([[4.0, 1.5], [12.0, 5.0], [-3.0, -2.0]]), line, arc)
+    np.testing.assert_allclose(s, [4.0, 15.0, 0.0])
+    np.testing.assert_allclose(lat, [1.5, -2.0, -np.hypot(3.0, 2.0)])  # left positive
+    one_s, one_lat = g.project_on_polyline(np.array([4.0, 1.5]), line, arc)
+    assert one_s.shape == () and float(one_s) == s[0] and float(one_lat) == lat[0]
+
+
+def test_route_poses_clamp_and_the_planner_path_extends():
+    line = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]])
+    xy, h = g.interp_polyline(line, g.polyline_arclength(line), np.array([-5.0, 15.0, 30.0]))
+    np.testing.assert_allclose(xy, [[0.0, 0.0], [10.0, 5.0], [10.0, 10.0]])
+    np.testing.assert_allclose(h, [0.0, np.pi / 2, np.pi / 2])
+    path = g.Polyline(np.vstack([line, line[-1:]]))  # a repeated end point is dropped
+    assert len(path.points) == 3
+    xy, h = path.pose_at(np.array([-5.0, 15.0, 30.0]))
+    np.testing.assert_allclose(xy, [[-5.0, 0.0], [10.0, 5.0], [10.0, 20.0]], atol=1e-12)  # straight on past both ends
+    s, lat = path.project(np.array([[4.0, 1.5]]))
+    np.testing.assert_allclose([s[0], lat[0]], [4.0, 1.5])
+    stub = g.Polyline(np.array([[2.0, 3.0]]))  # nothing left of the route: straight ahead
+    np.testing.assert_allclose(stub.pose_at(np.array([1.0]))[0], [[3.0, 3.0]])

@@ -140,7 +140,7 @@ class Expert:
             s_now = float(v.route_progress)
             v0 = max(float(v.speed), 0.0)
             gap = float(getattr(v, "stop_gap", np.inf))
-            traffic = not hasattr(v, "tracker")
+            traffic = not hasattr(v, "follower")  # egos carry a plan follower; traffic drives by its rules
             if traffic and not np.isfinite(gap) and v0 < v.target_speed:
                 # nothing holds it: IDM takes it up to its desired speed (one waiting at a
                 # junction that its rules have just released is about to move off)

@@ -8,7 +8,7 @@ planner quality.
 
 How a plan is made (every 0.5 s, in the ego frame, x forward, y left):
 
-1. the path is the route centreline ahead (:class:`Path`); the ego drives along it and
+1. the path is the route centreline ahead (a :class:`~coopdrive.geometry.Polyline`); the ego drives along it and
    returns to it from a lateral offset within ``RETURN_S`` (and no less than
    ``RETURN_MIN_M`` of travel: creeping, a 2 s return would be a sideways lurch);
 2. conflict zones: for every road user, the first place along the path where the
@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from coopdrive.config import check
-from coopdrive.geometry import box_corners, curve_speeds, paired_boxes_overlap
+from coopdrive.geometry import Polyline, box_corners, curve_speeds, paired_boxes_overlap
 
 PLAN_STEPS = 6  # [1] waypoints per plan
 PLAN_DT_S = 0.5  # [s] between waypoints
@@ -136,47 +136,7 @@ def constant_velocity(position: np.ndarray, velocity: np.ndarray, heading: np.nd
                      None if vulnerable is None else np.asarray(vulnerable, dtype=bool).reshape(-1))
 
 
-class Path:
-    """The route centreline ahead as a polyline in the ego frame, extended straight
-    past its last point (the episode ends a little before the route does)."""
-
-    def __init__(self, points: np.ndarray):
-        p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-        keep = np.concatenate([[True], np.hypot(*np.diff(p, axis=0).T) > 1e-6])
-        p = p[keep]
-        if len(p) < 2:  # a route with nothing left: straight ahead
-            p = np.array([p[0], p[0] + [1.0, 0.0]])
-        self.points = p
-        self.s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))])  # (P,) [m]
-        d = np.diff(p, axis=0)
-        self.seg_heading = np.arctan2(d[:, 1], d[:, 0])  # (P-1,) [rad]
-
-    def pose_at(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Positions (..., 2) [m] and headings (...) [rad] at arc lengths ``s`` [m]."""
-        s = np.asarray(s, dtype=np.float64)
-        k = np.clip(np.searchsorted(self.s, s, side="right") - 1, 0, len(self.seg_heading) - 1)
-        h = self.seg_heading[k]
-        along = s - self.s[k]
-        xy = self.points[k] + along[..., None] * np.stack([np.cos(h), np.sin(h)], axis=-1)
-        return xy, h
-
-    def project(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Arc length (K,) [m] and left-positive lateral offset (K,) [m] of points (K, 2)."""
-        xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
-        a, b = self.points[:-1], self.points[1:]  # (S, 2)
-        ab = b - a
-        L2 = np.maximum((ab ** 2).sum(-1), 1e-12)
-        u = np.clip(((xy[:, None] - a[None]) * ab[None]).sum(-1) / L2[None], 0.0, 1.0)  # (K, S)
-        foot = a[None] + u[..., None] * ab[None]
-        d = np.hypot(*(xy[:, None] - foot).transpose(2, 0, 1))
-        j = np.argmin(d, axis=1)
-        rows = np.arange(len(xy))
-        s = self.s[j] + u[rows, j] * np.sqrt(L2[j])
-        cross = ab[j, 0] * (xy[:, 1] - a[j, 1]) - ab[j, 1] * (xy[:, 0] - a[j, 0])
-        return s, np.sign(cross) * d[rows, j]
-
-
-def _ego_boxes(path: Path, s: np.ndarray, length: float, width: float, p: IdmParams,
+def _ego_boxes(path: Polyline, s: np.ndarray, length: float, width: float, p: IdmParams,
                bare: bool = False) -> np.ndarray:
     """(..., 4, 2) the ego's enlarged boxes (``bare``: its own size) with its centre at
     path arc lengths ``s``."""
@@ -203,7 +163,7 @@ def _obstacle_boxes(ob: Obstacles, p: IdmParams, vru_pad_m: float | None = None)
     return corners.reshape(k, t, 4, 2)
 
 
-def _beside(path: Path, ob: Obstacles, boxes: np.ndarray, length: float, width: float, p: IdmParams) -> np.ndarray:
+def _beside(path: Polyline, ob: Obstacles, boxes: np.ndarray, length: float, width: float, p: IdmParams) -> np.ndarray:
     """(K,) bool: pedestrians and cyclists already inside the ego's safety envelope (its
     margins plus their pad) where it stands. They wait beside it (the world's people do
     not step into a vehicle's box): checked with the margins, every move, standing still
@@ -223,7 +183,7 @@ def _relevant(ob: Obstacles, length: float, width: float) -> np.ndarray:
     return ~(behind & same_way & beside) | ob.vulnerable
 
 
-def _leader(path: Path, ob: Obstacles, length: float, p: IdmParams) -> tuple[float, float]:
+def _leader(path: Polyline, ob: Obstacles, length: float, p: IdmParams) -> tuple[float, float]:
     """Bumper-to-bumper gap [m] and along-path speed [m/s] of the nearest road user in the
     corridor ahead; (inf, 0) if none."""
     if not len(ob):
@@ -245,7 +205,7 @@ def _leader(path: Path, ob: Obstacles, length: float, p: IdmParams) -> tuple[flo
     return float(max(gap[k], 0.0)), v_along
 
 
-def _conflict_zones(path: Path, boxes: np.ndarray, length: float, width: float, p: IdmParams) -> np.ndarray:
+def _conflict_zones(path: Polyline, boxes: np.ndarray, length: float, width: float, p: IdmParams) -> np.ndarray:
     """(K,) path arc length [m] of the ego centre's first sample whose box meets each
     user's predicted boxes at some time (inf: never within ZONE_SEARCH_M)."""
     k = boxes.shape[0]
@@ -266,7 +226,7 @@ def _conflict_zones(path: Path, boxes: np.ndarray, length: float, width: float, 
     return out
 
 
-def _bend_table(path: Path, p: IdmParams) -> list[float]:
+def _bend_table(path: Polyline, p: IdmParams) -> list[float]:
     """[m/s] the bend speed limit every BEND_GRID_M along the path from the ego (inf on
     straights): the rollouts' target speed never exceeds it."""
     pts, _ = path.pose_at(np.arange(0.0, path.s[-1] + BEND_GRID_M, BEND_GRID_M))
@@ -328,10 +288,10 @@ def plan_along_path(route: np.ndarray, speed_mps: float, speed_limit_mps: float,
     close for that, it stays: stopping short of a conflict comes first)."""
     p = params
     times = p.times
-    path = Path(route)
+    path = Polyline(route)
     s0, _ = path.project(np.zeros((1, 2)))
     s0 = float(max(s0[0], 0.0))
-    path_here = Path(np.vstack([path.pose_at(np.array([s0]))[0], path.points[path.s > s0 + 1e-6]]))
+    path_here = Polyline(np.vstack([path.pose_at(np.array([s0]))[0], path.points[path.s > s0 + 1e-6]]))
     ob = obstacles.select(_relevant(obstacles, length_m, width_m))
     boxes = _obstacle_boxes(ob, p)  # (K, T, 4, 2)
     beside = _beside(path_here, ob, boxes, length_m, width_m, p)
@@ -416,7 +376,7 @@ def _clear_of(line: float, keep_clear: np.ndarray | None, length: float, speed: 
     return line
 
 
-def _first_conflict(path: Path, s: np.ndarray, boxes: np.ndarray, length: float, width: float, p: IdmParams,
+def _first_conflict(path: Polyline, s: np.ndarray, boxes: np.ndarray, length: float, width: float, p: IdmParams,
                     ob_vulnerable: np.ndarray | None = None, beside: np.ndarray | None = None) -> float:
     """[s] first check instant at which the ego's rollout box meets a predicted box within
     ``time_buffer_s`` of it (a late or early arrival is still a conflict); inf: none.

@@ -1,5 +1,5 @@
 """The world simulator on highway-env: roads, IDM/MOBIL traffic, occluders, pedestrians
-and cyclists, and trajectory-tracking egos, stepped on the project's own 10 Hz loop.
+and cyclists, and plan-following egos, stepped on the project's own 10 Hz loop.
 
 Entry point: :class:`coopdrive.sim.world.World`, built from a
 :class:`coopdrive.scenario.ScenarioConfig`. Its outputs are world-frame ground truth
@@ -17,7 +17,7 @@ import importlib
 _EXPORTS = {
     "World": "coopdrive.sim.world", "RouteFollower": "coopdrive.sim.autopilot", "EgoStatus": "coopdrive.sim.ego",
     "LaneMap": "coopdrive.sim.lanemap", "MapLane": "coopdrive.sim.lanemap", "Overlays": "coopdrive.sim.render",
-    "NavCommand": "coopdrive.sim.routes", "Route": "coopdrive.sim.routes", "TrajectoryTracker": "coopdrive.sim.tracker",
+    "NavCommand": "coopdrive.sim.routes", "Route": "coopdrive.sim.routes", "PlanFollower": "coopdrive.sim.pursuit",
     "ObjectClass": "coopdrive.sim.truth", "Occluder": "coopdrive.sim.truth", "Snapshot": "coopdrive.sim.truth",
 }
 __all__ = sorted(_EXPORTS)

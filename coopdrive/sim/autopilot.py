@@ -13,8 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from coopdrive.sim.frames import waypoints_to_displacements, world_to_ego
-from coopdrive.sim.tracker import PLAN_DT_S, PLAN_STEPS
+from coopdrive.geometry import waypoints_to_displacements, world_to_frame
+from coopdrive.sim.pursuit import PLAN_DT_S, PLAN_STEPS
 from coopdrive.sim.truth import Snapshot
 
 LOOK_AHEAD_M = 50.0  # [m] road users farther along the route are ignored
@@ -64,7 +64,7 @@ class RouteFollower:
         normal = np.stack([-np.sin(head), np.cos(head)], axis=-1)
         lat = lat0 * np.clip(1.0 - t / RETURN_S, 0.0, 1.0)
         world_pts = pts + lat[:, None] * normal
-        return waypoints_to_displacements(world_to_ego(world_pts, xy, heading))
+        return waypoints_to_displacements(world_to_frame(world_pts, xy, heading))
 
     def _leader(self, route, s0: float, snap: Snapshot, row: int) -> tuple[float, float]:
         """Gap [m] (bumper to bumper) and along-route speed [m/s] of the nearest road user

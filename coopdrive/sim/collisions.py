@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from coopdrive.sim.shapes import box_corners, boxes_overlap, convex_overlap
+from coopdrive.geometry import box_corners, convex_overlap, paired_boxes_overlap
 
 
 @dataclass(frozen=True)
@@ -60,7 +60,7 @@ def box_pairs(corners_a: np.ndarray, radius_a: np.ndarray, corners_b: np.ndarray
     ii, jj = np.nonzero(near)
     if not len(ii):
         return ii, jj
-    hit = boxes_overlap(corners_a[ii], corners_b[jj])
+    hit = paired_boxes_overlap(corners_a[ii], corners_b[jj])
     return ii[hit], jj[hit]
 
 

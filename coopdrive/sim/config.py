@@ -1,5 +1,5 @@
 """Settings of the world simulator: road network, traffic, occluders, pedestrians and
-cyclists, and the ego vehicles with their trajectory tracker.
+cyclists, and the ego vehicles with their plan follower.
 
 Frozen dataclasses filled from the scenario presets (``envs/*.toml``) by
 :func:`coopdrive.config.from_dict`; :mod:`coopdrive.scenario` composes them with the
@@ -141,7 +141,7 @@ class VruConfig:
 
 @dataclass(frozen=True)
 class ControllerConfig:
-    """The ego's trajectory tracker: pure pursuit for steering, PI for speed (10 Hz)."""
+    """The ego's plan follower (:mod:`coopdrive.sim.pursuit`): pure pursuit for steering, PI for speed (10 Hz)."""
 
     lookahead_min_m: float = 3.0  # [m] pure-pursuit lookahead at standstill
     lookahead_gain_s: float = 0.6  # [s] lookahead grows by speed times this
@@ -163,7 +163,7 @@ class ControllerConfig:
 
 @dataclass(frozen=True)
 class EgoConfig:
-    """One ego vehicle: where it enters, where it goes, its size and its tracker."""
+    """One ego vehicle: where it enters, where it goes, its size and its plan follower."""
 
     entry: str = "south"  # approach it enters by (network-specific names), or "random"
     maneuver: Maneuver = "random"  # what it does at the junction; "random" picks one per episode

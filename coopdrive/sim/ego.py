@@ -1,9 +1,9 @@
 """The ego vehicles: highway-env's plain ``Vehicle`` (a kinematic bicycle that keeps the
-command it is given), steered by the project's trajectory tracker.
+command it is given), steered by the project's plan follower (:mod:`coopdrive.sim.pursuit`).
 
 highway-env's ``MDPVehicle`` and ``IDMVehicle`` overwrite any steering/acceleration
 command on the next ``road.act()``; a plain ``Vehicle`` does not, which is why the ego is
-one. The world converts the tracker's world-frame steering (positive = left) to
+one. The world converts the follower's world-frame steering (positive = left) to
 highway-env's sign through :mod:`coopdrive.sim.frames`.
 """
 
@@ -18,7 +18,7 @@ from coopdrive.config import ConfigError
 from coopdrive.sim.config import EgoConfig
 from coopdrive.sim.frames import hw_to_world_heading, hw_to_world_xy, world_to_hw_steering
 from coopdrive.sim.routes import NavCommand, Route
-from coopdrive.sim.tracker import TrajectoryTracker
+from coopdrive.sim.pursuit import PlanFollower
 from coopdrive.sim.traffic import FastLaneMixin
 
 ARRIVED_MARGIN_M = 15.0  # [m] an ego within this of its route's end has arrived
@@ -40,7 +40,7 @@ class EgoStatus:
 
 
 class EgoVehicle(FastLaneMixin, Vehicle):
-    """A controllable ego: plain highway-env Vehicle + route + trajectory tracker."""
+    """A controllable ego: plain highway-env Vehicle + route + plan follower."""
 
     def __init__(self, road, position_hw: np.ndarray, heading_hw: float, speed: float,
                  lane_index, itinerary: Route, config: EgoConfig, uid: int, name: str):
@@ -51,7 +51,7 @@ class EgoVehicle(FastLaneMixin, Vehicle):
         super().__init__(road, position_hw, heading_hw, speed)
         self.lane_index, self.lane = lane_index, road.network.get_lane(lane_index)
         self.diagonal = float(np.hypot(self.LENGTH, self.WIDTH))
-        self.tracker = TrajectoryTracker(config.controller, wheelbase_m=self.LENGTH)
+        self.follower = PlanFollower(config.controller, wheelbase_m=self.LENGTH)
         self.hit_kind = ""
         self.arrived = False
         self.yield_stop_s = np.inf  # [m] route arc length where right of way says stop (a hint)
@@ -75,8 +75,8 @@ class EgoVehicle(FastLaneMixin, Vehicle):
         self.act({"steering": world_to_hw_steering(steering), "acceleration": float(acceleration)})
 
     def drive(self, time_s: float) -> None:
-        """One tracker update: follow the latest plan (crashed egos brake, see Vehicle.clip_actions)."""
-        steering, accel = self.tracker.control(self.world_xy, self.world_heading, self.speed, time_s)
+        """One follower update: follow the latest plan (crashed egos brake, see Vehicle.clip_actions)."""
+        steering, accel = self.follower.control(self.world_xy, self.world_heading, self.speed, time_s)
         self.apply(steering, accel)
 
     def step(self, dt: float) -> None:

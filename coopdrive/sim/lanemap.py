@@ -17,7 +17,8 @@ import numpy as np
 from highway_env.road.lane import LineType, StraightLane
 
 from coopdrive.sensors.ground import GroundMap
-from coopdrive.sim.frames import hw_to_world_heading, hw_to_world_xy, wrap_angle
+from coopdrive.geometry import wrap_angle
+from coopdrive.sim.frames import hw_to_world_heading, hw_to_world_xy
 from coopdrive.sim.roads import CROSSWALK_WIDTH_M, RoadLayout
 from coopdrive.sim.routes import NavCommand, command_for
 

@@ -14,7 +14,7 @@ import numpy as np
 
 from coopdrive.config import ConfigError
 from coopdrive.sim.config import OccluderConfig
-from coopdrive.sim.shapes import box_corners, points_in_convex
+from coopdrive.geometry import box_corners, points_in_convex
 from coopdrive.sim.truth import Occluder
 
 MIRRORS = {

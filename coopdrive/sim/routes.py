@@ -18,9 +18,9 @@ from functools import cached_property
 import numpy as np
 from highway_env.road.road import RoadNetwork
 
-from coopdrive.geometry import curve_speeds
-from coopdrive.sim.frames import hw_to_world_heading, hw_to_world_xy, wrap_angle
-from coopdrive.sim.shapes import interp_polyline, points_in_convex, polyline_arclength, project_on_polyline
+from coopdrive.geometry import (curve_speeds, interp_polyline, points_in_convex, polyline_arclength, project_on_polyline,
+                                wrap_angle)
+from coopdrive.sim.frames import hw_to_world_heading, hw_to_world_xy
 
 LaneIndex = tuple[str, str, int]
 
@@ -103,7 +103,8 @@ class Route:
 
     def project(self, xy: np.ndarray) -> tuple[float, float]:
         """Arc length [m] and signed lateral offset [m] (left positive) of a world point."""
-        return project_on_polyline(np.asarray(xy, dtype=np.float64), self.points, self.arclength)
+        s, lateral = project_on_polyline(np.asarray(xy, dtype=np.float64), self.points, self.arclength)
+        return float(s), float(lateral)
 
     def pose_at(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """World positions (..., 2) [m] and headings (...) [rad] at arc lengths ``s``."""

@@ -29,7 +29,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from coopdrive.sim.shapes import box_corners, boxes_overlap
+from coopdrive.geometry import box_corners, paired_boxes_overlap
+
 
 HORIZON_S = 3.0  # [s] prediction horizon (highway-env: 3 s)
 PRED_STEP_S = 0.25  # [s] (highway-env: 0.25 s)
@@ -130,7 +131,7 @@ def right_of_way(routes, progress: np.ndarray, speed: np.ndarray, position: np.n
                       np.repeat(width * WIDTH_FACTOR, t)).reshape(n, t, 4, 2)
     pk, ti, tj = np.nonzero(cand)
     ii, jj = pi_[pk], pj_[pk]
-    hit = boxes_overlap(big[ii, ti], big[jj, tj])
+    hit = paired_boxes_overlap(big[ii, ti], big[jj, tj])
     ii, jj, ti, tj = ii[hit], jj[hit], ti[hit], tj[hit]
     first = np.full((n, n), t, dtype=np.int64)  # first[i, j]: i's first step meeting j's path
     np.minimum.at(first, (ii, jj), ti)
@@ -148,7 +149,7 @@ def right_of_way(routes, progress: np.ndarray, speed: np.ndarray, position: np.n
     # a stop point behind the bumper cannot be kept without parking in the conflict
     can_stop = (gap > -PAST_STOP_M) & (speed[a] ** 2 <= 2 * MAX_YIELD_DECEL * np.maximum(gap, 0.0) + 1e-9)  # (2P,)
     # does b stand in a's way: b stopped and a's predicted path meets b's box as it stands
-    blocks = stopped[b] & boxes_overlap(big[a].reshape(-1, 4, 2), np.repeat(now[b], t, axis=0)).reshape(-1, t).any(1)
+    blocks = stopped[b] & paired_boxes_overlap(big[a].reshape(-1, 4, 2), np.repeat(now[b], t, axis=0)).reshape(-1, t).any(1)
     s_block = np.full(len(a), np.inf)
     if blocks.any():
         s_block[blocks] = _block_points(routes, progress, length, width, now, a[blocks], b[blocks])
@@ -203,7 +204,7 @@ def distance_to_standing(route, progress: float, speed: float, length: float, wi
     pts, hd = route.pose_at(progress + ds)
     own = box_corners(pts, hd, np.full(m, length + 2 * BLOCK_MARGIN_M), np.full(m, width + 2 * WATCH_SIDE_M))
     k = len(boxes)
-    hit = boxes_overlap(np.repeat(own, k, axis=0), np.tile(boxes, (m, 1, 1))).reshape(m, k).any(axis=1)
+    hit = paired_boxes_overlap(np.repeat(own, k, axis=0), np.tile(boxes, (m, 1, 1))).reshape(m, k).any(axis=1)
     if not hit.any():
         return np.inf
     return float(ds[max(int(np.argmax(hit)) - 1, 0)])
@@ -219,7 +220,7 @@ def _block_points(routes, progress, length, width, now, a, b) -> np.ndarray:
     for k, (i, j) in enumerate(zip(a, b)):
         pts, hd = routes[i].pose_at(progress[i] + BLOCK_SAMPLES_M)
         own = box_corners(pts, hd, np.full(m, length[i] + 2 * BLOCK_MARGIN_M), np.full(m, width[i]))
-        hit = boxes_overlap(own, np.repeat(now[j][None], m, axis=0))
+        hit = paired_boxes_overlap(own, np.repeat(now[j][None], m, axis=0))
         if hit.any():
             first = int(np.argmax(hit))
             # the sample before the first touching one is clear; its front bumper is the stop
@@ -247,7 +248,7 @@ def _stop_points(routes, progress, v_pred, length, width, big, first, a, b) -> n
     kk, mm, tt = np.nonzero(d < reach[:, None, None])  # only boxes close enough to touch
     meet = np.zeros((len(a), m), dtype=bool)
     if len(kk):
-        hit = boxes_overlap(own[a[kk], mm], big[b[kk], tt])
+        hit = paired_boxes_overlap(own[a[kk], mm], big[b[kk], tt])
         meet[kk[hit], mm[hit]] = True  # (2P, M)
     has = meet.any(axis=1)
     s_meet = np.where(has, progress[a] + STOP_SAMPLES_M[np.argmax(meet, axis=1)],

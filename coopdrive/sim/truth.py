@@ -15,6 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from coopdrive.geometry import box_corners
+
 
 class ObjectClass(enum.IntEnum):
     """Road-user classes, the same set an SDSM can describe."""
@@ -60,8 +62,4 @@ class Snapshot:
 
     def corners(self) -> np.ndarray:
         """(N, 4, 2) box corners, counter-clockwise: front-left, rear-left, rear-right, front-right."""
-        c, s = np.cos(self.heading), np.sin(self.heading)
-        fwd = np.stack([c, s], axis=-1) * (self.length / 2)[:, None]  # (N, 2)
-        left = np.stack([-s, c], axis=-1) * (self.width / 2)[:, None]  # (N, 2)
-        p = self.position
-        return np.stack([p + fwd + left, p - fwd + left, p - fwd - left, p + fwd - left], axis=1)
+        return box_corners(self.position, self.heading, self.length, self.width)

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from coopdrive.sim.shapes import polyline_arclength
+from coopdrive.geometry import polyline_arclength
 
 LEAD_M = 40.0  # [m] length of the sidewalk lead-in and lead-out of each template
 

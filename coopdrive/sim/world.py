@@ -1,8 +1,8 @@
 """The world simulator: highway-env's roads, vehicles and IDM/MOBIL traffic, plus
-occluders, pedestrians and cyclists, and trajectory-tracking egos, on its own 10 Hz loop.
+occluders, pedestrians and cyclists, and plan-following egos, on its own 10 Hz loop.
 
 One :meth:`World.step` is a policy step of 0.5 s = 5 frames of 0.1 s. In each frame:
-egos apply their tracker's command (or a given control); traffic gets its stop points
+egos apply their plan follower's command (or a given control); traffic gets its stop points
 (people on crosswalks; right of way every 0.5 s); highway-env's vehicles act and move;
 pedestrians and cyclists move; collisions are tested. At the end of a step traffic
 that has left is removed and new traffic may enter. Everything the outside sees is in
@@ -17,6 +17,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from coopdrive.config import ConfigError
+from coopdrive.geometry import box_corners
 from coopdrive.sim import rules
 from coopdrive.sim.collisions import frame_contacts
 from coopdrive.sim.config import FRAME_DT_S, FRAMES_PER_STEP
@@ -25,7 +26,6 @@ from coopdrive.sim.frames import hw_to_world_heading, hw_to_world_xy
 from coopdrive.sim.lanemap import ground_map, lane_map
 from coopdrive.sim.occluders import check_off_lanes, path_blocked, place_occluders
 from coopdrive.sim.roads import build_layout
-from coopdrive.sim.shapes import box_corners
 from coopdrive.sim.routes import NavCommand, Route, RouteBook
 from coopdrive.sim.traffic import TrafficVehicle, WorldRoad, next_road_of
 from coopdrive.sim.truth import ObjectClass, Occluder, Snapshot
@@ -193,7 +193,7 @@ class World:
         ``plans``: per ego (sequence, (n_egos, 6, 2) array, or dict by agent name), step-wise
         displacements (6, 2) [m] in the ego frame now, or None to keep following the last
         plan. ``controls``: per ego (steering [rad], left positive; acceleration [m/s^2])
-        held for the 5 frames instead of the tracker. ``on_frame`` is called with the
+        held for the 5 frames instead of the plan follower. ``on_frame`` is called with the
         snapshot after every frame (10 Hz sensors).
         """
         if self.road is None:
@@ -208,7 +208,7 @@ class World:
                 raise ValueError(f"{len(plans)} plans for {len(self.egos)} egos")
             for ego, plan in zip(self.egos, plans):
                 if plan is not None:
-                    ego.tracker.set_plan(plan, ego.world_xy, ego.world_heading, self.time_s)
+                    ego.follower.set_plan(plan, ego.world_xy, ego.world_heading, self.time_s)
         if controls is not None and len(controls) != len(self.egos):
             raise ValueError(f"{len(controls)} controls for {len(self.egos)} egos")
         for _ in range(FRAMES_PER_STEP):

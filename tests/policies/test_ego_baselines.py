@@ -149,15 +149,16 @@ def test_idm_moves_off_past_a_walker_waiting_beside_its_bumper():
 
 
 def test_only_users_heading_its_way_lead_the_ego():
-    from coopdrive.policies.idm import Path, _leader
+    from coopdrive.geometry import Polyline
+    from coopdrive.policies.idm import _leader
 
     same = constant_velocity([[20.0, 0.5]], [[0.0, 0.0]], [0.2], [4.5], [1.8], IdmParams().times)
-    gap, _ = _leader(Path(ROUTE), same, 5.0, IdmParams())
+    gap, _ = _leader(Polyline(ROUTE), same, 5.0, IdmParams())
     assert gap == pytest.approx(20.0 - 2.5 - 0.5 * (4.5 * np.cos(0.2) + 1.8 * np.sin(0.2)), abs=1e-6)
     # turning into the opposite lane, or crossing: a conflict zone, not a car to queue behind
     for heading in (np.pi, 0.6 * np.pi, -np.pi / 2):
         other = constant_velocity([[20.0, 0.5]], [[0.0, 0.0]], [heading], [4.5], [1.8], IdmParams().times)
-        assert _leader(Path(ROUTE), other, 5.0, IdmParams())[0] == np.inf
+        assert _leader(Polyline(ROUTE), other, 5.0, IdmParams())[0] == np.inf
 
 
 def test_idm_slows_for_a_bend_to_its_lateral_acceleration_limit():

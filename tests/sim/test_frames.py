@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 from highway_env.vehicle.kinematics import Vehicle
 
+from coopdrive.geometry import world_to_frame, wrap_angle
 from coopdrive.sim import frames
 from coopdrive.sim.roads import build_layout
 from coopdrive.sim.routes import NavCommand, build_route
@@ -20,20 +21,9 @@ def test_round_trips_and_signs():
     assert np.array_equal(frames.world_to_hw_xy(frames.hw_to_world_xy(xy)), xy)
     assert np.array_equal(frames.hw_to_world_xy(xy)[:, 1], -xy[:, 1])
     for h in (-3.0, -0.4, 0.0, 1.2, 3.0):
-        assert np.isclose(frames.world_to_hw_heading(frames.hw_to_world_heading(h)), frames.wrap_angle(h))
+        assert np.isclose(frames.world_to_hw_heading(frames.hw_to_world_heading(h)), wrap_angle(h))
     assert frames.hw_to_world_heading(-np.pi / 2) == np.pi / 2  # up the screen = north
     assert frames.world_to_hw_steering(0.2) == -0.2
-
-
-def test_ego_frame_round_trip():
-    pose, heading = np.array([10.0, -4.0]), 0.7
-    pts = np.random.default_rng(0).normal(size=(5, 2)) * 10
-    back = frames.ego_to_world(frames.world_to_ego(pts, pose, heading), pose, heading)
-    assert np.allclose(back, pts)
-    ahead = frames.ego_to_world(np.array([1.0, 0.0]), pose, heading) - pose
-    assert np.allclose(ahead, [np.cos(heading), np.sin(heading)])
-    disp = np.array([[1.0, 0.0], [1.0, 0.5], [0.5, 0.5]])
-    assert np.allclose(frames.waypoints_to_displacements(frames.displacements_to_waypoints(disp)), disp)
 
 
 def test_left_steering_turns_left_in_both_frames():
@@ -45,7 +35,7 @@ def test_left_steering_turns_left_in_both_frames():
     assert world_h > 0.3 and world_xy[1] > 1.0  # counter-clockwise, now north of the start line
     assert v.heading < -0.3 and v.position[1] < -1.0  # highway-env: heading shrinks, y shrinks (up the screen)
     # and the ego frame agrees: the end point is on the left (y > 0) of the start pose
-    assert frames.world_to_ego(world_xy, np.zeros(2), 0.0)[1] > 1.0
+    assert world_to_frame(world_xy, np.zeros(2), 0.0)[1] > 1.0
 
 
 def test_highway_env_left_turn_is_a_left_route():

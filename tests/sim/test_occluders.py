@@ -10,7 +10,7 @@ from coopdrive.sensors.config import RsuSensorConfig
 from coopdrive.sensors.rsu import RsuSensor
 from coopdrive.sim.config import OccluderConfig
 from coopdrive.sim.occluders import place_occluders
-from coopdrive.sim.shapes import convex_overlap, polygon_edges, segments_hit_polygons
+from coopdrive.geometry import convex_overlap, polygon_edges, segments_intersect
 from coopdrive.sim.truth import ObjectClass, Snapshot
 from coopdrive.sim.world import World
 
@@ -50,8 +50,8 @@ def test_buildings_block_sight_lines():
     ego = world.egos[0].world_xy  # 50 m up the south arm
     hidden, seen = np.array([[40.0, 2.0]]), np.array([[2.0, 30.0]])  # on the east arm / straight ahead
     starts, ends, _ = polygon_edges([o.polygon for o in world.occluders])
-    assert segments_hit_polygons(ego[None], hidden, starts, ends).any()
-    assert not segments_hit_polygons(ego[None], seen, starts, ends).any()
+    assert segments_intersect(ego[None], hidden, starts, ends).any()
+    assert not segments_intersect(ego[None], seen, starts, ends).any()
     # the sensors' line-of-sight model agrees: a sensor at the ego cannot see behind the corner
     at_ego = RsuSensor(RsuSensorConfig.perfect(position_m=tuple(ego), mount_height_m=1.5, fov_deg=360.0), world.occluders)
     assert at_ego.visible(_one(hidden[0]))[0] == False  # noqa: E712 - numpy bool

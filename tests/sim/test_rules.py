@@ -8,7 +8,7 @@ import numpy as np
 
 from coopdrive.sim import rules
 from coopdrive.sim.frames import hw_to_world_heading, hw_to_world_xy
-from coopdrive.sim.shapes import box_corners, convex_overlap
+from coopdrive.geometry import box_corners, convex_overlap
 from coopdrive.sim.world import World
 
 from sim_helpers import quiet

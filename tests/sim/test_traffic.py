@@ -14,7 +14,7 @@ from highway_env.vehicle.behavior import IDMVehicle
 from coopdrive.sim import routes
 from coopdrive.sim.autopilot import RouteFollower
 from coopdrive.sim.config import TrafficConfig
-from coopdrive.sim.shapes import box_corners, convex_overlap
+from coopdrive.geometry import box_corners, convex_overlap
 from coopdrive.sim.world import World
 
 from sim_helpers import drive, quiet

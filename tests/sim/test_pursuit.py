@@ -1,4 +1,4 @@
-"""The trajectory tracker on its own: on a feasible plan the executed path stays close.
+"""The plan follower (pure pursuit + PI speed) on its own: on a feasible plan the executed path stays close.
 
 Stated tolerance (also in the README): executed position within 0.35 m of every
 waypoint at its time stamp and within 0.35 m laterally of the plan's polyline, for
@@ -14,8 +14,8 @@ from highway_env.vehicle.kinematics import Vehicle
 
 from coopdrive.sim import frames
 from coopdrive.sim.config import ControllerConfig
-from coopdrive.sim.shapes import polyline_arclength, project_on_polyline
-from coopdrive.sim.tracker import TrajectoryTracker
+from coopdrive.geometry import displacements_to_waypoints, frame_to_world, polyline_arclength, project_on_polyline
+from coopdrive.sim.pursuit import PlanFollower
 
 WAYPOINT_TOL_M = 0.35
 LATERAL_TOL_M = 0.35
@@ -39,10 +39,10 @@ PLANS = {
 
 def _execute(points: np.ndarray, v0: float, heading: float = 0.4, start=(3.0, -7.0)):
     veh = Vehicle(None, frames.world_to_hw_xy(np.array(start)), frames.world_to_hw_heading(heading), v0)
-    trk = TrajectoryTracker(ControllerConfig(), wheelbase_m=veh.LENGTH)
+    trk = PlanFollower(ControllerConfig(), wheelbase_m=veh.LENGTH)
     disp = np.diff(points, axis=0)  # (6, 2) step-wise displacements, ego frame
     trk.set_plan(disp, np.array(start), heading, 0.0)
-    wps = frames.ego_to_world(frames.displacements_to_waypoints(disp), np.array(start), heading)
+    wps = frame_to_world(displacements_to_waypoints(disp), np.array(start), heading)
     traj = []
     for k in range(30):
         st, acc = trk.control(frames.hw_to_world_xy(veh.position), frames.hw_to_world_heading(veh.heading), veh.speed, 0.1 * k)
@@ -66,12 +66,12 @@ def test_feasible_plans_are_tracked_within_tolerance(name):
 def test_standing_plan_holds_and_no_plan_brakes():
     traj, _, veh = _execute(np.zeros((7, 2)), 0.0)
     assert np.allclose(traj, traj[0]) and veh.speed == 0.0
-    trk = TrajectoryTracker(ControllerConfig(), wheelbase_m=5.0)
+    trk = PlanFollower(ControllerConfig(), wheelbase_m=5.0)
     steer, acc = trk.control(np.zeros(2), 0.0, 5.0, 0.0)
     assert steer == 0.0 and acc < 0
 
 
 def test_bad_plan_shape_is_rejected():
-    trk = TrajectoryTracker(ControllerConfig(), wheelbase_m=5.0)
+    trk = PlanFollower(ControllerConfig(), wheelbase_m=5.0)
     with pytest.raises(ValueError, match=r"\(6, 2\)"):
         trk.set_plan(np.zeros((5, 2)), np.zeros(2), 0.0, 0.0)

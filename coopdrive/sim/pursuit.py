@@ -1,9 +1,11 @@
-"""The ego's trajectory tracker: pure pursuit for steering, PI control for speed.
+"""The ego's plan follower: pure pursuit for steering, PI control for speed.
+
+(Not to be confused with :mod:`coopdrive.tracking`, the RSU's Kalman multi-object tracker.)
 
 A plan is the planner's output: 6 step-wise displacements (6, 2) [m] in the ego frame
 at the moment the plan is made (x forward, y left), one per 0.5 s, so the waypoints
-are their cumulative sums at t = 0.5, 1.0, ..., 3.0 s. :meth:`TrajectoryTracker.set_plan`
-fixes them in the world frame; :meth:`TrajectoryTracker.control` then gives a steering
+are their cumulative sums at t = 0.5, 1.0, ..., 3.0 s. :meth:`PlanFollower.set_plan`
+fixes them in the world frame; :meth:`PlanFollower.control` then gives a steering
 angle and an acceleration at every 10 Hz frame until the next plan.
 
 The vehicle is highway-env's plain ``Vehicle``: a kinematic bicycle referenced at the
@@ -22,8 +24,8 @@ from __future__ import annotations
 import numpy as np
 
 from coopdrive.sim.config import FRAME_DT_S, ControllerConfig
-from coopdrive.sim.frames import displacements_to_waypoints, ego_to_world, wrap_angle
-from coopdrive.sim.shapes import polyline_arclength, project_on_polyline
+from coopdrive.geometry import (displacements_to_waypoints, frame_to_world, polyline_arclength, project_on_polyline,
+                                wrap_angle)
 
 PLAN_STEPS = 6  # waypoints per plan
 PLAN_DT_S = 0.5  # [s] between waypoints
@@ -32,7 +34,7 @@ PURSUIT_ITERATIONS = 4  # fixed-point iterations for the slip angle
 END_HOLD_M = 1.5  # [m] closer than this to the plan's end the steering angle is held
 
 
-class TrajectoryTracker:
+class PlanFollower:
     """Follows the latest plan of one ego vehicle."""
 
     def __init__(self, config: ControllerConfig, wheelbase_m: float):
@@ -58,7 +60,7 @@ class TrajectoryTracker:
         if disp.shape != (PLAN_STEPS, 2) or not np.isfinite(disp).all():
             raise ValueError(f"a plan must be a finite ({PLAN_STEPS}, 2) array of displacements, got {disp.shape}")
         local = np.vstack([[0.0, 0.0], displacements_to_waypoints(disp)])  # (7, 2) ego frame
-        self.path = ego_to_world(local, np.asarray(pose_xy, dtype=np.float64), float(heading))
+        self.path = frame_to_world(local, np.asarray(pose_xy, dtype=np.float64), float(heading))
         self.path_s = polyline_arclength(self.path)
         self.seg_v = np.diff(self.path_s) / PLAN_DT_S  # (6,) [m/s] speed of each segment
         self.plan_time_s = float(time_s)
@@ -70,7 +72,7 @@ class TrajectoryTracker:
             return 0.0, self._brake(speed)
         tau = time_s - self.plan_time_s
         total = float(self.path_s[-1])
-        s_cur, _ = project_on_polyline(np.asarray(pose_xy, dtype=np.float64), self.path, self.path_s)
+        s_cur = float(project_on_polyline(np.asarray(pose_xy, dtype=np.float64), self.path, self.path_s)[0])
         # where the plan is now, and its speed over the coming frame (the segment speed,
         # interpolated between segment midpoints so that speed changes are gradual)
         s_ref = float(np.interp(tau, self.path_t, self.path_s))

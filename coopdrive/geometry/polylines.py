@@ -1,0 +1,114 @@
+"""Polylines: arc length, projection of points onto them, poses along them, bend speeds.
+
+A polyline is (P, 2) points [m] with its cumulative arc length (P,) [m]. Routes, walkways
+and the planner's path ahead are polylines; the projection (arc length and left-positive
+lateral offset of the closest point) is written once, here, for all of them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+CURVATURE_BASE_M = 4.0  # [m] arc over which a polyline's heading change gives its curvature
+STRAIGHT_MPS = 1e3  # [m/s] a bend allowing this or more is no bend (reported as inf)
+
+
+def polyline_arclength(points: np.ndarray) -> np.ndarray:
+    """(P, 2) polyline -> (P,) cumulative arc length [m] from the first point."""
+    seg = np.hypot(*np.diff(points, axis=0).T)
+    return np.concatenate([[0.0], np.cumsum(seg)])
+
+
+def project_on_polyline(xy: np.ndarray, points: np.ndarray, arclength: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Arc length [m] of the closest point of the polyline to each of ``xy`` (..., 2),
+    and the signed lateral offset [m] (positive to the left of the direction of travel);
+    both of shape ``xy.shape[:-1]`` (0-d arrays for one point)."""
+    xy = np.asarray(xy, dtype=np.float64)
+    flat = xy.reshape(-1, 2)  # (K, 2)
+    a, b = points[:-1], points[1:]  # (S, 2)
+    ab = b - a
+    len2 = np.maximum((ab ** 2).sum(-1), 1e-12)
+    u = np.clip(((flat[:, None] - a[None]) * ab[None]).sum(-1) / len2[None], 0.0, 1.0)  # (K, S)
+    foot = a[None] + u[..., None] * ab[None]
+    d = np.hypot(*(flat[:, None] - foot).transpose(2, 0, 1))  # (K, S)
+    j = np.argmin(d, axis=1)
+    rows = np.arange(len(flat))
+    s = arclength[j] + u[rows, j] * np.sqrt(len2[j])
+    cross = ab[j, 0] * (flat[:, 1] - a[j, 1]) - ab[j, 1] * (flat[:, 0] - a[j, 0])
+    lateral = np.sign(cross) * d[rows, j]
+    return s.reshape(xy.shape[:-1]), lateral.reshape(xy.shape[:-1])
+
+
+def interp_polyline(points: np.ndarray, arclength: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Positions (..., 2) [m] and headings (...) [rad] at arc lengths ``s``, clamped to
+    the ends (a route's pose: nothing lies past its last point)."""
+    s = np.clip(np.asarray(s, dtype=np.float64), arclength[0], arclength[-1])
+    x = np.interp(s, arclength, points[:, 0])
+    y = np.interp(s, arclength, points[:, 1])
+    k = np.clip(np.searchsorted(arclength, s, side="right") - 1, 0, len(points) - 2)
+    d = points[k + 1] - points[k]
+    return np.stack([x, y], axis=-1), np.arctan2(d[..., 1], d[..., 0])
+
+
+class Polyline:
+    """A polyline extended straight past its last point: the planner's path ahead (the
+    episode ends a little before the route does, and a plan may look past it).
+
+    Unlike :func:`interp_polyline` a pose is the segment's start plus the distance along
+    the segment's heading, so it extrapolates past both ends.
+    """
+
+    def __init__(self, points: np.ndarray):
+        p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        keep = np.concatenate([[True], np.hypot(*np.diff(p, axis=0).T) > 1e-6])
+        p = p[keep]
+        if len(p) < 2:  # nothing left: straight ahead along +x
+            p = np.array([p[0], p[0] + [1.0, 0.0]])
+        self.points = p
+        self.s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))])  # (P,) [m]
+        d = np.diff(p, axis=0)
+        self.seg_heading = np.arctan2(d[:, 1], d[:, 0])  # (P-1,) [rad]
+
+    def pose_at(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Positions (..., 2) [m] and headings (...) [rad] at arc lengths ``s`` [m]."""
+        s = np.asarray(s, dtype=np.float64)
+        k = np.clip(np.searchsorted(self.s, s, side="right") - 1, 0, len(self.seg_heading) - 1)
+        h = self.seg_heading[k]
+        along = s - self.s[k]
+        xy = self.points[k] + along[..., None] * np.stack([np.cos(h), np.sin(h)], axis=-1)
+        return xy, h
+
+    def project(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Arc length (K,) [m] and left-positive lateral offset (K,) [m] of points (K, 2)."""
+        return project_on_polyline(np.asarray(xy, dtype=np.float64).reshape(-1, 2), self.points, self.s)
+
+
+def curve_speeds(points: np.ndarray, lat_accel: float, decel: float) -> np.ndarray:
+    """(P,) [m/s] the highest speed at each point of a polyline (P, 2) from which a
+    driver braking at ``decel`` [m/s^2] takes every bend ahead with a lateral
+    acceleration ``v^2 * curvature`` of at most ``lat_accel`` [m/s^2]; inf where
+    nothing ahead bends.
+
+    Curvature is the heading change over ``CURVATURE_BASE_M`` of arc (robust to the
+    polyline's sampling); the anticipation is the usual braking envelope
+    ``v(s) = min over s' >= s of sqrt(v_bend(s')^2 + 2 decel (s' - s))``.
+    """
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    step = np.hypot(*np.diff(pts, axis=0).T)
+    s_all = np.concatenate([[0.0], np.cumsum(step)])
+    keep = np.concatenate([[True], step > 1e-6])  # repeated points (a clipped route end) have no heading
+    s, pts = s_all[keep], pts[keep]
+    if len(pts) < 3:
+        return np.full(len(s_all), np.inf)
+    seg = np.diff(pts, axis=0)
+    head = np.unwrap(np.arctan2(seg[:, 1], seg[:, 0]))  # (P-1,) of each segment, at its middle
+    mid = 0.5 * (s[:-1] + s[1:])
+    half = 0.5 * CURVATURE_BASE_M
+    lo, hi = np.maximum(s - half, mid[0]), np.minimum(s + half, mid[-1])
+    kappa = np.abs(np.interp(hi, mid, head) - np.interp(lo, mid, head)) / np.maximum(hi - lo, 1e-6)
+    bend = np.sqrt(lat_accel / np.maximum(kappa, 1e-9))  # (P,) the speed each point allows itself
+    ahead = s[None, :] - s[:, None]  # (P, P) [m] from point i to point j
+    envelope = np.where(ahead >= 0.0, np.sqrt(bend[None, :] ** 2 + 2.0 * decel * np.maximum(ahead, 0.0)), np.inf)
+    allowed = np.interp(s_all, s, np.minimum(envelope.min(axis=1), STRAIGHT_MPS))
+    allowed[allowed >= STRAIGHT_MPS] = np.inf
+    return allowed
