@@ -43,5 +43,5 @@ class EgoFeature(enum.IntEnum):
 
 
 MAX_AGE_S = 60.0  # [s] cap on the age features, so the observation space is bounded
-ROUTE_POINTS = 20  # points of each ego's route ahead, ``rsu_obs["routes"]`` (E_max, ROUTE_POINTS, 2)
-ROUTE_SPACING_M = 2.5  # [m] between consecutive route points (50 m of route ahead)
+RSU_ROUTE_POINTS = 20  # points of each ego's route ahead, ``rsu_obs["routes"]`` (E_max, RSU_ROUTE_POINTS, 2),
+# conventions.ROUTE_SPACING_M apart (50 m of route ahead; the ego's own context has ROUTE_AHEAD_POINTS)

@@ -29,7 +29,7 @@ from coopdrive.geometry import box_corners, paired_boxes_overlap
 from coopdrive.sim.truth import Snapshot
 
 TERMS = ("progress", "collision", "at_fault", "off_road", "jerk", "lateral_accel", "ttc")
-STOPPED_MPS = 0.05  # [m/s] an ego at or below this speed is stopped, never at fault (NAVSIM)
+NAVSIM_STOPPED_MPS = 0.05  # [m/s] an ego at or below this speed is stopped, never at fault (NAVSIM)
 FROM_BEHIND_DEG = 150.0  # [deg] a hit whose bearing from the ego's heading exceeds this came from behind
 TTC_HORIZON_S = 5.0  # [s] conflicts further ahead than this do not count
 TTC_DT_S = 0.25  # [s] time resolution of the constant-velocity TTC projection
@@ -77,7 +77,7 @@ def at_fault(snap: Snapshot, row: int, hit_kind: str) -> bool:
     90 deg of its heading), i.e. the ego drove into it.
     """
     speed = float(np.hypot(*snap.velocity[row]))
-    if speed <= STOPPED_MPS:
+    if speed <= NAVSIM_STOPPED_MPS:
         return False
     if hit_kind == "occluder":
         return True

@@ -181,8 +181,8 @@ class LogDataset(Dataset):
             root=root, record=record,
             ids={k: table[k].to_numpy() for k in ("episode", "seed", "step", "time_s")}
             | {"agent": np.array(table["agent"].to_pylist(), dtype=object)},
-            nav=table["nav"].to_numpy(), disp=fixed_to_numpy(table["target_disp"], (S.HORIZON, 2))[0],
-            valid=fixed_to_numpy(table["target_valid"], (S.HORIZON,))[0],
+            nav=table["nav"].to_numpy(), disp=fixed_to_numpy(table["target_disp"], (S.PLAN_STEPS, 2))[0],
+            valid=fixed_to_numpy(table["target_valid"], (S.PLAN_STEPS,))[0],
             pose_true=fixed_to_numpy(table["pose_true"], (S.POSE_DIM,))[0],
             pose_gnss=fixed_to_numpy(table["pose_gnss"], (S.POSE_DIM,))[0],
             v2x=v2x, v2x_mask=v2x_mask & has_v2x[:, None], has_v2x=has_v2x,
@@ -269,7 +269,7 @@ class LogDataset(Dataset):
             cols = {"scenario": table["scenario"].to_pylist(), "drivable_ref": table["drivable_ref"].to_pylist(),
                     "speed_mps": table["speed_mps"].to_numpy(), "ego_id": table["ego_id"].to_numpy(),
                     "ego_size": fixed_to_numpy(table["ego_size"], (2,))[0],
-                    "route": fixed_to_numpy(table["route"], (S.ROUTE_POINTS, 2))[0],
+                    "route": fixed_to_numpy(table["route"], (S.ROUTE_AHEAD_POINTS, 2))[0],
                     "future_boxes": struct_list_to_numpy(table["future_boxes"])}
             self._extras[si] = cols
         offsets, members, _ = cols["future_boxes"]

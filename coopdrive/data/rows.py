@@ -29,8 +29,8 @@ _FIXED = {
     "ego_size": ((2,), np.float32),
     "v2x_tokens": ((S.V2X_TOKENS, S.V2X_TOKEN_DIM), np.float32), "v2x_mask": ((S.V2X_TOKENS,), np.bool_),
     "map_lanes": ((S.MAP_LANES, S.MAP_POINTS, 2), np.float32), "map_mask": ((S.MAP_LANES,), np.bool_),
-    "target_disp": ((S.HORIZON, 2), np.float32), "target_valid": ((S.HORIZON,), np.bool_),
-    "route": ((S.ROUTE_POINTS, 2), np.float32),
+    "target_disp": ((S.PLAN_STEPS, 2), np.float32), "target_valid": ((S.PLAN_STEPS,), np.bool_),
+    "route": ((S.ROUTE_AHEAD_POINTS, 2), np.float32),
 }
 _SCALARS = {"seed": np.int64, "episode": np.int32, "step": np.int32, "time_s": np.float64,
             "nav": np.int8, "speed_mps": np.float32, "ego_id": np.int64}

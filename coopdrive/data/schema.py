@@ -55,6 +55,9 @@ import json
 
 import pyarrow as pa
 
+# Nl lanes of Np points; the target's plan steps (0.5 s apart); the route centreline ahead
+from coopdrive.conventions import MAP_LANES, MAP_POINTS, PLAN_STEPS, ROUTE_AHEAD_POINTS
+
 SCHEMA_VERSION = 1  # bump on any change of columns, types or meaning
 
 CAMERA_SHAPE = (2, 3, 64, 192)  # (T, C, H, W) frames t-0.5 s and t, uint8
@@ -62,10 +65,6 @@ NAV_COMMANDS = 3  # 0 left, 1 straight, 2 right
 POSE_DIM = 3  # [x, y, heading]
 V2X_TOKENS = 16  # M: object tokens per row
 V2X_TOKEN_DIM = 13  # [x, y, z, l, w, h, sin, cos, vx, vy, c_veh, c_ped, c_cyc]
-MAP_LANES = 32  # Nl: lanes per row
-MAP_POINTS = 20  # Np: points per lane polyline
-HORIZON = 6  # plan steps, 0.5 s apart (3 s)
-ROUTE_POINTS = 40  # points of the route centreline ahead
 
 # (name, arrow type) of each rsu_tracks struct member; see the module table for units.
 TRACK_FIELDS: tuple[tuple[str, pa.DataType], ...] = (
@@ -114,7 +113,7 @@ def shapes(camera_shape: tuple[int, ...] = CAMERA_SHAPE) -> dict[str, list[int]]
         "camera": list(camera_shape), "pose_true": [POSE_DIM], "pose_gnss": [POSE_DIM],
         "ego_size": [2], "v2x_tokens": [V2X_TOKENS, V2X_TOKEN_DIM], "v2x_mask": [V2X_TOKENS],
         "map_lanes": [MAP_LANES, MAP_POINTS, 2], "map_mask": [MAP_LANES],
-        "target_disp": [HORIZON, 2], "target_valid": [HORIZON], "route": [ROUTE_POINTS, 2],
+        "target_disp": [PLAN_STEPS, 2], "target_valid": [PLAN_STEPS], "route": [ROUTE_AHEAD_POINTS, 2],
     }
 
 
@@ -144,10 +143,10 @@ def row_schema(camera_shape: tuple[int, ...] = CAMERA_SHAPE) -> pa.Schema:
         pa.field("rsu_tracks", pa.list_(pa.struct(list(TRACK_FIELDS)))),
         pa.field("map_lanes", _fixed(f32, MAP_LANES, MAP_POINTS, 2)),
         pa.field("map_mask", _fixed(pa.bool_(), MAP_LANES)),
-        pa.field("target_disp", _fixed(f32, HORIZON, 2), nullable=False),
-        pa.field("target_valid", _fixed(pa.bool_(), HORIZON), nullable=False),
+        pa.field("target_disp", _fixed(f32, PLAN_STEPS, 2), nullable=False),
+        pa.field("target_valid", _fixed(pa.bool_(), PLAN_STEPS), nullable=False),
         pa.field("future_boxes", pa.list_(pa.struct(list(BOX_FIELDS))), nullable=False),
-        pa.field("route", _fixed(f32, ROUTE_POINTS, 2), nullable=False),
+        pa.field("route", _fixed(f32, ROUTE_AHEAD_POINTS, 2), nullable=False),
         pa.field("drivable_ref", pa.string(), nullable=False),
     ]
     meta = {"coopdrive.schema_version": str(SCHEMA_VERSION),

@@ -156,7 +156,7 @@ class _World:
 
     def route(self, i: int) -> np.ndarray:
         """(40, 2) world points 2 m apart along the ego's arc ahead."""
-        s = 2.0 * np.arange(1, S.ROUTE_POINTS + 1)
+        s = 2.0 * np.arange(1, S.ROUTE_AHEAD_POINTS + 1)
         h = self.heading[i] + self.yaw_rate[i] / max(self.speed[i], 0.1) * s
         step = 2.0 * np.stack([np.cos(h), np.sin(h)], -1)
         return (self.pos[i] + np.cumsum(step, axis=0)).astype(np.float32)

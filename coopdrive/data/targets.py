@@ -70,10 +70,10 @@ def displacement_targets(poses: np.ndarray, index: int, available: np.ndarray) -
     """
     x0, y0, h0 = poses[index]
     c, s = np.cos(h0), np.sin(h0)
-    disp = np.zeros((S.HORIZON, 2), dtype=np.float64)
-    valid = np.zeros(S.HORIZON, dtype=bool)
+    disp = np.zeros((S.PLAN_STEPS, 2), dtype=np.float64)
+    valid = np.zeros(S.PLAN_STEPS, dtype=bool)
     prev = np.zeros(2)
-    for k in range(1, S.HORIZON + 1):
+    for k in range(1, S.PLAN_STEPS + 1):
         j = index + k
         if j >= len(poses) or not available[j]:
             break  # a gap ends the future: later steps are not the same continuous drive
@@ -116,7 +116,7 @@ def finalise_targets(rows: Iterable[Mapping[str, Any]]) -> list[dict[str, Any]]:
             row = rows[i]
             disp, valid = displacement_targets(poses, step - first, available)
             truths = [rows[steps[step + k]][TRUTH_KEY] if valid[k - 1] else None
-                      for k in range(1, S.HORIZON + 1)]
+                      for k in range(1, S.PLAN_STEPS + 1)]
             where = f"row (step={step}, agent={agent!r})"
             final = {key: value for key, value in row.items() if key != TRUTH_KEY}
             final["target_disp"] = disp

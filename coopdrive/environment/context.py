@@ -19,8 +19,9 @@ from typing import Any
 
 import numpy as np
 
-ROUTE_AHEAD_POINTS = 40  # [1] route points in the context
-ROUTE_AHEAD_SPACING_M = 2.5  # [m] between them (100 m ahead)
+from coopdrive.conventions import ROUTE_AHEAD_POINTS, ROUTE_SPACING_M
+
+ROUTE_AHEAD_SPACING_M = ROUTE_SPACING_M  # the name environment/episodes.py still reads; drop it once that reads conventions
 
 
 @dataclass(frozen=True)

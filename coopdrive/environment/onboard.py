@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from coopdrive.conventions import MAP_LANES, MAP_POINTS
 from coopdrive.sensors.camera import FrontCamera
 from coopdrive.sensors.config import GnssConfig
 from coopdrive.sensors.gnss import Gnss, GnssFix
@@ -24,8 +25,6 @@ from coopdrive.v2x.messages import MapMessage, Sdsm
 from coopdrive.v2x.sdsm import decode_sdsm
 from coopdrive.v2x.tokens import object_tokens
 
-MAP_LANES = 32  # [1] lane slots in the ``map`` observation
-MAP_POINTS = 20  # [1] points per lane polyline
 
 
 class Onboard:

@@ -29,17 +29,18 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from coopdrive.environment.context import ROUTE_AHEAD_POINTS, ROUTE_AHEAD_SPACING_M, EgoContext, VisibleObjects
+from coopdrive.conventions import (FRAME_DT_S, FRAMES_PER_STEP, MAP_LANES, MAP_POINTS, PLAN_STEPS, ROUTE_AHEAD_POINTS,
+                                   ROUTE_SPACING_M)
+from coopdrive.environment.context import EgoContext, VisibleObjects
 from coopdrive.geometry import box_corners, rotate, world_to_frame, wrap_angle
 from coopdrive.environment.broadcast import ego_bsm, map_message
-from coopdrive.environment.onboard import MAP_LANES, MAP_POINTS, Onboard
+from coopdrive.environment.onboard import Onboard
 from coopdrive.environment.roadside import MAX_TRACKS, Roadside, routes_ahead
-from coopdrive.layout import MAX_AGE_S, ROUTE_POINTS, EgoFeature, TrackFeature
+from coopdrive.layout import MAX_AGE_S, RSU_ROUTE_POINTS, EgoFeature, TrackFeature
 from coopdrive.rewards import TERMS, TTC_HORIZON_S, at_fault, comfort_terms, time_to_collision
 from coopdrive.scenario import ScenarioConfig, load_scenario
 from coopdrive.sensors.camera import FrontCamera
 from coopdrive.sensors.ground import GroundTexture
-from coopdrive.sim.config import FRAME_DT_S, FRAMES_PER_STEP
 from coopdrive.sim.render import Overlays
 from coopdrive.sim.truth import Snapshot
 from coopdrive.sim.world import World
@@ -47,9 +48,9 @@ from coopdrive.v2x.bsm import decode_bsm
 from coopdrive.v2x.channel import Channel, FixedFrame
 from coopdrive.v2x.errors import V2XError
 from coopdrive.v2x.geodesy import GeoOrigin
+from coopdrive.v2x.tokens import TOKEN_DIM
 from coopdrive.v2x.writer import sim_epoch
 
-PLAN_STEPS = 6  # waypoints per plan (3 s at 0.5 s)
 ACTION_LOW = np.array([-5.0, -10.0], dtype=np.float32)  # [m] per 0.5 s step: (forward, left)
 ACTION_HIGH = np.array([20.0, 10.0], dtype=np.float32)  # 20 m per 0.5 s = 40 m/s, the engine's top speed
 STATE_ROWS = 64  # road users in ``state()``
@@ -103,7 +104,7 @@ class CoopDriveEnv(ParallelEnv):
             keys = {
                 "camera": spaces.Box(0, 255, (2, 3, c.height, c.width), np.uint8),
                 "nav": spaces.Discrete(3),
-                "v2x": spaces.Box(-np.inf, np.inf, (sc.tokens.max_tokens, 13), np.float32),
+                "v2x": spaces.Box(-np.inf, np.inf, (sc.tokens.max_tokens, TOKEN_DIM), np.float32),
                 "v2x_mask": spaces.MultiBinary(sc.tokens.max_tokens),
                 "map": spaces.Box(-np.inf, np.inf, (MAP_LANES, MAP_POINTS, 2), np.float32),
                 "map_mask": spaces.MultiBinary(MAP_LANES),
@@ -117,7 +118,7 @@ class CoopDriveEnv(ParallelEnv):
             "tracks_mask": spaces.MultiBinary(MAX_TRACKS),
             "egos": spaces.Box(-np.inf, np.inf, (e, len(EgoFeature)), np.float32),
             "egos_mask": spaces.MultiBinary(e),
-            "routes": spaces.Box(-np.inf, np.inf, (e, ROUTE_POINTS, 2), np.float32),
+            "routes": spaces.Box(-np.inf, np.inf, (e, RSU_ROUTE_POINTS, 2), np.float32),
         })
 
     def _action_space(self, agent: str) -> spaces.Box:
@@ -369,7 +370,7 @@ class CoopDriveEnv(ParallelEnv):
         snap, row, ob = self.snapshot, self.snapshot.ego_rows[i], self.onboard[agent]
         route = self.world.route(i)
         s0 = self.progress[agent]
-        pts, _ = route.pose_at(np.clip(s0 + ROUTE_AHEAD_SPACING_M * np.arange(ROUTE_AHEAD_POINTS), 0.0, route.length))
+        pts, _ = route.pose_at(np.clip(s0 + ROUTE_SPACING_M * np.arange(ROUTE_AHEAD_POINTS), 0.0, route.length))
         fix = ob.fix
         heading = float(snap.heading[row])
         seen = np.flatnonzero(ob.visible[: len(snap)])

@@ -13,7 +13,8 @@ import numpy as np
 
 from coopdrive.data.emit import tracks_column
 from coopdrive.data.v2x_pipeline import order_tracks, tracks_to_objects
-from coopdrive.layout import MAX_AGE_S, ROUTE_POINTS, ROUTE_SPACING_M, EgoFeature, TrackFeature
+from coopdrive.conventions import ROUTE_SPACING_M
+from coopdrive.layout import MAX_AGE_S, RSU_ROUTE_POINTS, EgoFeature, TrackFeature
 from coopdrive.sensors.config import RsuSensorConfig, TrackerConfig
 from coopdrive.sensors.rsu import RsuSensor
 from coopdrive.sim.truth import ObjectClass, Occluder, Snapshot
@@ -170,10 +171,10 @@ def _select(t: TrackSet, rows: np.ndarray) -> TrackSet:
 
 
 def routes_ahead(routes, progress: np.ndarray) -> np.ndarray:
-    """(E, ROUTE_POINTS, 2) world points every ROUTE_SPACING_M along each ego's route,
+    """(E, RSU_ROUTE_POINTS, 2) world points every ROUTE_SPACING_M along each ego's route,
     starting at its current arc length (the RSU's view of each ego's intent)."""
-    out = np.zeros((len(routes), ROUTE_POINTS, 2))
+    out = np.zeros((len(routes), RSU_ROUTE_POINTS, 2))
     for e, (route, s) in enumerate(zip(routes, progress)):
-        pts, _ = route.pose_at(np.clip(s + ROUTE_SPACING_M * np.arange(ROUTE_POINTS), 0.0, route.length))
+        pts, _ = route.pose_at(np.clip(s + ROUTE_SPACING_M * np.arange(RSU_ROUTE_POINTS), 0.0, route.length))
         out[e] = pts
     return out

@@ -23,14 +23,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from coopdrive.config import check
+from coopdrive.conventions import PLAN_DT_S, PLAN_STEPS
 from coopdrive.policies.expert import EnvExpert, Expert, ExpertParams
-from coopdrive.policies.idm import (PLAN_DT_S, PLAN_STEPS, Decision, IdmParams, Obstacles, constant_velocity,
+from coopdrive.policies.idm import (Decision, IdmParams, Obstacles, constant_velocity,
                                     plan_along_path)
 from coopdrive.policies.registry import register
 from coopdrive.sim.truth import ObjectClass
+from coopdrive.v2x.tokens import TokenFeature as T
 
-# token columns (coopdrive.v2x.tokens.TOKEN_FEATURES)
-TX, TY, TL, TW, TSIN, TCOS, TVX, TVY, TPED, TCYC = 0, 1, 3, 4, 6, 7, 8, 9, 11, 12
 
 __all__ = ["ConstantVelocity", "IdmCamera", "IdmV2x", "Expert", "ExpertParams", "EnvExpert", "IdmParams",
            "V2xParams"]
@@ -110,7 +110,7 @@ class IdmV2x(IdmCamera):
         if not len(tok):
             return camera
         p = self.params
-        xy = tok[:, [TX, TY]]
+        xy = tok[:, [T.X, T.Y]]
         # the RSU tracks the ego too: drop the ego's own echo
         own = ((np.abs(xy[:, 0]) < ctx.length_m / 2 + p.self_margin_m)
                & (np.abs(xy[:, 1]) < ctx.width_m / 2 + p.self_margin_m))
@@ -122,7 +122,9 @@ class IdmV2x(IdmCamera):
         tok = tok[~own & ~dup]
         if not len(tok):
             return camera
-        v2x = constant_velocity(tok[:, [TX, TY]], tok[:, [TVX, TVY]], np.arctan2(tok[:, TSIN], tok[:, TCOS]),
-                                tok[:, TL], tok[:, TW], p.times, vulnerable=(tok[:, TPED] > 0.5) | (tok[:, TCYC] > 0.5))
+        heading = np.arctan2(tok[:, T.SIN_HEADING], tok[:, T.COS_HEADING])
+        vulnerable = (tok[:, T.IS_PEDESTRIAN] > 0.5) | (tok[:, T.IS_CYCLIST] > 0.5)
+        v2x = constant_velocity(tok[:, [T.X, T.Y]], tok[:, [T.VX, T.VY]], heading, tok[:, T.LENGTH], tok[:, T.WIDTH],
+                                p.times, vulnerable=vulnerable)
         return camera.concat(v2x)
 

@@ -23,14 +23,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from coopdrive.geometry import rotate, wrap_angle
+from coopdrive.conventions import ROUTE_AHEAD_POINTS, ROUTE_SPACING_M
+from coopdrive.geometry import world_to_frame, wrap_angle
 from coopdrive.policies.idm import Decision, IdmParams, Obstacles, plan_along_path
 from coopdrive.policies.registry import register
 from coopdrive.sim.truth import ObjectClass, Snapshot
 from coopdrive.sim.vrus import Phase
 
-ROUTE_POINTS = 40  # [1] route points ahead handed to the planner
-ROUTE_SPACING_M = 2.5  # [m] between them (100 m ahead, as EgoContext.route)
 POSE_FADE_M = 15.0  # [m] of travel over which a predicted vehicle's pose offset from its route fades out
 
 
@@ -67,8 +66,8 @@ class Expert:
         xy, heading = snap.position[row], float(snap.heading[row])
         route = world.route(i)
         s0, _ = route.project(xy)
-        pts, _ = route.pose_at(np.clip(s0 + ROUTE_SPACING_M * np.arange(ROUTE_POINTS), 0.0, route.length))
-        ego_route = rotate(pts - xy, -heading)
+        pts, _ = route.pose_at(np.clip(s0 + ROUTE_SPACING_M * np.arange(ROUTE_AHEAD_POINTS), 0.0, route.length))
+        ego_route = world_to_frame(pts, xy, heading)
         obstacles = self.predict(world, snap, row, xy, heading)
         ego = world.egos[i]
         junctions = np.array([(m.s_start, m.s_end) for m in route.maneuvers]).reshape(-1, 2) - s0
@@ -119,9 +118,9 @@ class Expert:
             self._along_routes(world, snap, others, times, future, future_h)
             self._along_walkways(world, snap, others, times, future, future_h)
         return Obstacles(
-            position=rotate(pos - xy, -heading), heading=wrap_angle(head - heading),
+            position=world_to_frame(pos, xy, heading), heading=wrap_angle(head - heading),
             length=snap.length[others].astype(np.float64), width=snap.width[others].astype(np.float64),
-            future=rotate(future - xy, -heading), future_heading=wrap_angle(future_h - heading),
+            future=world_to_frame(future, xy, heading), future_heading=wrap_angle(future_h - heading),
             vulnerable=snap.classes[others] != ObjectClass.VEHICLE,
         )
 

@@ -32,10 +32,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from coopdrive.config import check
+from coopdrive.conventions import PLAN_DT_S, PLAN_STEPS, STANDING_MPS, STOP_JAM_M
 from coopdrive.geometry import Polyline, box_corners, curve_speeds, paired_boxes_overlap
 
-PLAN_STEPS = 6  # [1] waypoints per plan
-PLAN_DT_S = 0.5  # [s] between waypoints
 CHECK_DT_S = 0.25  # [s] resolution of the predictions and of the time-space check
 IDM_DT_S = 0.05  # [s] integration step of the IDM rollouts
 RETURN_S = 2.0  # [s] time to come back to the centreline from a lateral offset
@@ -43,12 +42,10 @@ RETURN_MIN_M = 8.0  # [m] but over at least this much travel
 LEADER_RANGE_M = 60.0  # [m] road users farther along the path are not leaders
 ZONE_SEARCH_M = 60.0  # [m] conflict zones are searched this far along the path
 ZONE_STEP_M = 1.0  # [m] spacing of the path samples of that search
-STOP_JAM_M = 1.0  # [m] IDM jam distance in front of a stop line (front bumper to line)
 FOLLOWER_DEG = 60.0  # [deg] users behind the ego heading within this of its heading follow it
 LEADER_COS = float(np.cos(np.deg2rad(60.0)))  # users ahead heading within 60 deg of the path lead it
 MAX_ZONES = 4  # [1] stop proposals for the nearest conflict zones only
 CLEARING_MPS = 3.0  # [m/s] a rollout ending slower than this on a keep-clear interval blocks it
-QUEUE_MPS = 3.0  # [m/s] a leader slower than this may stop where it is (sim.traffic.QUEUE_MPS)
 MOVED_M = 0.3  # [m] a rollout this far from where the ego stands has moved (its conflicts are its own)
 BEND_GRID_M = 0.5  # [m] spacing of the bend speed table along the path
 BESIDE_CLEARANCE_M = 0.3  # [m] room kept to a walker waiting beside the ego (sim.vrus.VEHICLE_CLEARANCE_M)
@@ -304,7 +301,7 @@ def plan_along_path(route: np.ndarray, speed_mps: float, speed_limit_mps: float,
     bends = _bend_table(path_here, p)
     if np.isfinite(stop_gap_m):  # a rule stop point on a crosswalk: stop before the crosswalk instead
         stop_gap_m = _clear_of(stop_gap_m - STOP_JAM_M, keep_clear, length_m, speed_mps, p) + STOP_JAM_M
-    if keep_clear is not None and np.isfinite(gap) and v_lead < QUEUE_MPS:
+    if keep_clear is not None and np.isfinite(gap) and v_lead < STANDING_MPS:
         # behind a slow leader, do not queue onto a crosswalk or into the junction that
         # its tail leaves no room to leave: wait before it (the traffic's rule too)
         rest = gap - p.jam_m  # [m] how much farther it would roll behind the leader

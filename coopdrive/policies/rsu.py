@@ -26,7 +26,8 @@ from typing import Mapping
 import numpy as np
 
 from coopdrive.config import check
-from coopdrive.layout import ROUTE_SPACING_M, EgoFeature, TrackFeature
+from coopdrive.conventions import ROUTE_SPACING_M
+from coopdrive.layout import EgoFeature, TrackFeature
 from coopdrive.policies.registry import register
 
 Observation = Mapping[str, np.ndarray]

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from coopdrive.geometry import waypoints_to_displacements, world_to_frame
-from coopdrive.sim.pursuit import PLAN_DT_S, PLAN_STEPS
+from coopdrive.conventions import PLAN_DT_S, PLAN_STEPS
 from coopdrive.sim.truth import Snapshot
 
 LOOK_AHEAD_M = 50.0  # [m] road users farther along the route are ignored

@@ -14,14 +14,13 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from coopdrive.config import check
+from coopdrive.conventions import DEFAULT_GEO_ORIGIN_ALT_M, DEFAULT_GEO_ORIGIN_DEG
+# the clock's names, still read from here by eval.py and expert_world.py (their home is conventions)
+from coopdrive.conventions import FRAME_DT_S, FRAMES_PER_STEP, STEP_DT_S  # noqa: F401
 
 NetworkKind = Literal["intersection", "midblock", "highway", "merge", "roundabout"]
 OccluderKind = Literal["building", "parked_truck", "parked_car", "wall", "hedge"]
 Maneuver = Literal["random", "left", "straight", "right"]
-
-FRAME_DT_S = 0.1  # [s] one simulation frame (10 Hz), fixed by the project's conventions
-FRAMES_PER_STEP = 5  # [1] frames per policy step (2 Hz policy: 0.5 s)
-STEP_DT_S = FRAME_DT_S * FRAMES_PER_STEP  # [s] one policy step
 
 
 def _range_ok(r: tuple[float, float], low: float = 0.0) -> bool:
@@ -38,8 +37,8 @@ class WorldConfig:
     lanes: int = 1  # [1] lanes per direction (highway network only; the others have their own)
     road_length_m: float = 400.0  # [m] length of the straight road (highway and midblock networks)
     right_of_way: bool = True  # traffic resolves crossing conflicts by lane priority (every 0.5 s)
-    geo_origin_deg: tuple[float, float] = (42.30059, -83.69826)  # (lat, lon) [deg] of the world origin (Mcity, Ann Arbor)
-    geo_origin_alt_m: float = 250.0  # [m] ellipsoidal height of the origin
+    geo_origin_deg: tuple[float, float] = DEFAULT_GEO_ORIGIN_DEG  # (lat, lon) [deg] of the world origin (Mcity, Ann Arbor)
+    geo_origin_alt_m: float = DEFAULT_GEO_ORIGIN_ALT_M  # [m] ellipsoidal height of the origin
 
     def __post_init__(self) -> None:
         check(1.0 <= self.duration_s <= 3600.0, "duration_s", self.duration_s, "1 <= duration_s <= 3600")

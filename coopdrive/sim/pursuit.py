@@ -23,12 +23,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from coopdrive.sim.config import FRAME_DT_S, ControllerConfig
+from coopdrive.conventions import FRAME_DT_S, PLAN_DT_S, PLAN_STEPS
+from coopdrive.sim.config import ControllerConfig
 from coopdrive.geometry import (displacements_to_waypoints, frame_to_world, polyline_arclength, project_on_polyline,
                                 wrap_angle)
 
-PLAN_STEPS = 6  # waypoints per plan
-PLAN_DT_S = 0.5  # [s] between waypoints
 INTEGRAL_LIMIT_MPS = 3.0  # [m/s] anti-windup bound of the speed integral
 PURSUIT_ITERATIONS = 4  # fixed-point iterations for the slip angle
 END_HOLD_M = 1.5  # [m] closer than this to the plan's end the steering angle is held

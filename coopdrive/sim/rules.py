@@ -29,20 +29,17 @@ from __future__ import annotations
 
 import numpy as np
 
+from coopdrive.conventions import STANDING_MPS, STOP_JAM_M
 from coopdrive.geometry import box_corners, paired_boxes_overlap
-
 
 HORIZON_S = 3.0  # [s] prediction horizon (highway-env: 3 s)
 PRED_STEP_S = 0.25  # [s] (highway-env: 0.25 s)
 CREEP_MPS = 3.0  # [m/s] speed assumed for slower vehicles' predictions
-STOPPED_MPS = 3.0  # [m/s] a vehicle slower than this may stand still the next moment: it counts as standing in
-# the way (brake lights; the check runs every 0.5 s, in which a 3 m/s vehicle can stop)
 LENGTH_FACTOR, WIDTH_FACTOR = 1.5, 0.9  # highway-env's enlarged boxes for conflict tests
 YIELD_MARGIN_M = 3.0  # [m] stop this far before the first conflicting position
 TIME_GAP_S = 1.0  # [s] paths crossing less than this apart in time conflict
 MAX_YIELD_DECEL = 5.0  # [m/s^2] a vehicle that would need harder braking to yield is committed
 CROSSWALK_MARGIN_M = 1.0  # [m] stop line before a crosswalk's edge
-STOP_JAM_M = 1.0  # [m] how far before its stop point a braking vehicle comes to rest (traffic.STOP_JAM_M)
 COMFORT_DECEL = 4.0  # [m/s^2] the most a driver brakes for someone about to step out
 
 TIMES = np.arange(0.0, HORIZON_S, PRED_STEP_S)  # (T,) [s], t = 0 included
@@ -137,7 +134,7 @@ def right_of_way(routes, progress: np.ndarray, speed: np.ndarray, position: np.n
     np.minimum.at(first, (ii, jj), ti)
     np.minimum.at(first, (jj, ii), tj)
     now = box_corners(position, heading, length, width)  # (N, 4, 2) boxes as they stand
-    stopped = speed < STOPPED_MPS
+    stopped = speed < STANDING_MPS
     pi_, pj_ = np.nonzero(np.triu(first < t, 1))  # conflicting pairs
     if not len(pi_):
         return stop, hard, frozenset()

@@ -26,9 +26,10 @@ import numpy as np
 from highway_env.road.road import Road, RoadNetwork
 from highway_env.vehicle.behavior import IDMVehicle
 
+from coopdrive.conventions import STANDING_MPS, STOP_JAM_M
 from coopdrive.sim.config import TrafficConfig
 from coopdrive.sim.routes import Route
-from coopdrive.sim.rules import CROSSWALK_MARGIN_M, STOPPED_MPS
+from coopdrive.sim.rules import CROSSWALK_MARGIN_M
 
 LaneIndex = tuple[str, str, int]
 
@@ -36,8 +37,6 @@ ON_LANE_MARGIN_M = 0.25  # [m] lateral slack before side lanes are considered
 OFF_NETWORK_M = 3.0  # [m] beyond this distance from every candidate lane, search all lanes
 SHORT_SUCCESSOR_M = 10.0  # [m] vehicles this far into a successor lane off the route still count as ahead
 NEIGHBOUR_LATERAL_M = 1.0  # [m] highway-env's on_lane margin for neighbour search
-STOP_JAM_M = 1.0  # [m] IDM jam distance to a stop line (front bumper to line)
-QUEUE_MPS = STOPPED_MPS  # [m/s] a leader slower than this may stop where it is: leave the area behind it clear
 BRAKE_MAX = 9.0  # [m/s^2] physical braking limit (dry road), used when IDM's ACC_MAX is not enough
 ROUTE_END = ("<end>", "<end>")  # marker: the route ends on the lane searched
 # [m] centre-to-axle distance of the bicycle model. highway-env uses half the length,
@@ -214,7 +213,7 @@ class TrafficVehicle(FastLaneMixin, IDMVehicle):
         it has not entered yet, it stops before that one instead of queueing onto it
         ("don't block the box"; a car standing on a crosswalk holds the people on it, who
         in turn hold the traffic that waits for them)."""
-        if front.speed >= QUEUE_MPS:
+        if front.speed >= STANDING_MPS:  # a leader that may stop where it is: leave the area behind it clear
             return math.inf
         s_front = self.route_progress + self.LENGTH / 2
         rest = self.route_progress + gap - front.LENGTH / 2 - STOP_JAM_M  # where its bumper would come to rest

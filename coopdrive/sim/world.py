@@ -17,10 +17,10 @@ from typing import Callable, Sequence
 import numpy as np
 
 from coopdrive.config import ConfigError
+from coopdrive.conventions import FRAME_DT_S, FRAMES_PER_STEP, STANDING_MPS, STOP_JAM_M
 from coopdrive.geometry import box_corners
 from coopdrive.sim import rules
 from coopdrive.sim.collisions import frame_contacts
-from coopdrive.sim.config import FRAME_DT_S, FRAMES_PER_STEP
 from coopdrive.sim.ego import EgoStatus, EgoVehicle, check_egos, choose_starts
 from coopdrive.sim.frames import hw_to_world_heading, hw_to_world_xy
 from coopdrive.sim.lanemap import ground_map, lane_map
@@ -286,7 +286,7 @@ class World:
         as it is once the bumper is already onto that crosswalk (backing up is no option)."""
         for _, entry, exit_ in self.routes.crosswalks(*v.cw_key):
             line = entry - rules.CROSSWALK_MARGIN_M
-            if stop_s > line and stop_s - v.LENGTH - rules.STOP_JAM_M < exit_ and front <= line + 0.5:
+            if stop_s > line and stop_s - v.LENGTH - STOP_JAM_M < exit_ and front <= line + 0.5:
                 return min(stop_s, line)
         return stop_s
 
@@ -330,7 +330,7 @@ class World:
             return
         e_xy = np.array([e.world_xy for e in self.egos])
         e_head = np.array([e.world_heading for e in self.egos])
-        e_slow = np.array([e.speed < rules.STOPPED_MPS for e in self.egos])
+        e_slow = np.array([e.speed < STANDING_MPS for e in self.egos])
         e_box = box_corners(e_xy, e_head, np.array([e.LENGTH for e in self.egos]),
                             np.array([e.WIDTH for e in self.egos]))
         xy, _ = self._vehicle_kinematics()

@@ -28,6 +28,7 @@ Rules (documented defaults):
 
 from __future__ import annotations
 
+import enum
 import math
 from datetime import datetime
 from typing import Iterable, NamedTuple
@@ -38,8 +39,28 @@ from coopdrive.v2x.config import TokenConfig
 from coopdrive.v2x.geodesy import GeoOrigin, Pose
 from coopdrive.v2x.messages import ObjectClass, Sdsm
 
-TOKEN_FEATURES = ("x", "y", "z", "l", "w", "h", "sin", "cos", "vx", "vy", "c_veh", "c_ped", "c_cyc")
-TOKEN_DIM = len(TOKEN_FEATURES)  # 13
+
+
+class TokenFeature(enum.IntEnum):
+    """Columns of an object token (``obs["v2x"]`` (M, len(TokenFeature))), receiver (ego) frame."""
+
+    X = 0  # [m] forward of the receiver
+    Y = 1  # [m] left of the receiver
+    Z = 2  # [m] up, relative to the receiver
+    LENGTH = 3  # [m]
+    WIDTH = 4  # [m]
+    HEIGHT = 5  # [m]
+    SIN_HEADING = 6  # heading relative to the receiver's
+    COS_HEADING = 7
+    VX = 8  # [m/s] ground velocity, rotated into the receiver frame
+    VY = 9  # [m/s]
+    IS_VEHICLE = 10  # one-hot class; all zero for animal/unknown
+    IS_PEDESTRIAN = 11
+    IS_CYCLIST = 12
+
+
+TOKEN_FEATURES = ("x", "y", "z", "l", "w", "h", "sin", "cos", "vx", "vy", "c_veh", "c_ped", "c_cyc")  # the paper's names
+TOKEN_DIM = len(TokenFeature)  # 13
 
 CLASS_DEFAULT_SIZE: dict[ObjectClass, tuple[float, float, float]] = {
     ObjectClass.VEHICLE: (4.5, 1.8, 1.5),  # [m] length, width, height of a passenger car
@@ -48,7 +69,8 @@ CLASS_DEFAULT_SIZE: dict[ObjectClass, tuple[float, float, float]] = {
     ObjectClass.ANIMAL: (1.2, 0.5, 1.0),
     ObjectClass.UNKNOWN: (1.0, 1.0, 1.0),
 }
-_ONE_HOT = {ObjectClass.VEHICLE: 10, ObjectClass.PEDESTRIAN: 11, ObjectClass.CYCLIST: 12}
+_ONE_HOT = {ObjectClass.VEHICLE: TokenFeature.IS_VEHICLE, ObjectClass.PEDESTRIAN: TokenFeature.IS_PEDESTRIAN,
+            ObjectClass.CYCLIST: TokenFeature.IS_CYCLIST}
 
 
 class ObjectTokens(NamedTuple):
@@ -109,12 +131,12 @@ def object_tokens(messages: Iterable[Sdsm], ego: Pose, origin: GeoOrigin, now_s:
             height = o.height_m if o.height_m else height
             rel = 0.0 if o.heading_rad is None else o.heading_rad - ego.heading_rad
             token = np.zeros(TOKEN_DIM, dtype=np.float64)
-            token[:10] = (x, y, float(wz[i]) - ego.z_m, length, width, height, math.sin(rel),
+            token[:TokenFeature.IS_VEHICLE] = (x, y, float(wz[i]) - ego.z_m, length, width, height, math.sin(rel),
                           math.cos(rel), cos_e * vx + sin_e * vy, -sin_e * vx + cos_e * vy)
             if o.object_class in _ONE_HOT:
                 token[_ONE_HOT[o.object_class]] = 1.0
             rows[key] = (measured, token)
-    ordered = sorted(rows.items(), key=lambda kv: (math.hypot(kv[1][1][0], kv[1][1][1]), kv[0]))
+    ordered = sorted(rows.items(), key=lambda kv: (math.hypot(kv[1][1][TokenFeature.X], kv[1][1][TokenFeature.Y]), kv[0]))
     ordered = ordered[: config.max_tokens]
     tokens = np.zeros((config.max_tokens, TOKEN_DIM), dtype=np.float32)  # (M, 13)
     mask = np.zeros(config.max_tokens, dtype=bool)  # (M,)

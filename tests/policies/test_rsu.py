@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from coopdrive.config import ConfigError, preset_names
-from coopdrive.layout import ROUTE_POINTS, ROUTE_SPACING_M, EgoFeature, TrackFeature
+from coopdrive.conventions import ROUTE_SPACING_M
+from coopdrive.layout import RSU_ROUTE_POINTS, EgoFeature, TrackFeature
 from coopdrive.policies import load_agent_spec, make_agent
 
 
@@ -18,7 +19,7 @@ def observation(tracks: list[dict], egos: list[dict], n_slots: int = 6) -> dict:
         "tracks_mask": np.zeros(n_slots, bool),
         "egos": np.zeros((2, len(EgoFeature)), np.float32),
         "egos_mask": np.zeros(2, bool),
-        "routes": np.zeros((2, ROUTE_POINTS, 2), np.float32),
+        "routes": np.zeros((2, RSU_ROUTE_POINTS, 2), np.float32),
     }
     for i, t in enumerate(tracks):
         slot = t.pop("slot", i)
@@ -32,7 +33,7 @@ def observation(tracks: list[dict], egos: list[dict], n_slots: int = 6) -> dict:
         direction = np.array([e.get("vx", 1.0), e.get("vy", 0.0)])
         direction /= np.linalg.norm(direction)
         start = np.array([e.get("x", 0.0), e.get("y", 0.0)])
-        obs["routes"][i] = start + np.arange(ROUTE_POINTS)[:, None] * ROUTE_SPACING_M * direction
+        obs["routes"][i] = start + np.arange(RSU_ROUTE_POINTS)[:, None] * ROUTE_SPACING_M * direction
     return obs
 
 

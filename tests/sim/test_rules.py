@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from coopdrive.conventions import STANDING_MPS
 from coopdrive.sim import rules
 from coopdrive.sim.frames import hw_to_world_heading, hw_to_world_xy
 from coopdrive.geometry import box_corners, convex_overlap
@@ -42,7 +43,7 @@ def test_yield_stop_point_lies_before_the_crosswalk():
         # in its turn, and later checks may flag the conflict again once it rolls past)
         if np.isfinite(car.yield_stop_s) and car.route_progress + car.LENGTH / 2 <= line:
             stops.append(car.yield_stop_s)
-        if car.speed < rules.STOPPED_MPS:
+        if car.speed < STANDING_MPS:
             assert not convex_overlap(_box(car), cw.polygon[None])[0], "the yielding car waits on the crosswalk"
     assert stops and all(s <= line + 1e-9 for s in stops)
     assert car.route_progress > line  # and it went on once the way was clear

@@ -13,7 +13,7 @@ from coopdrive.v2x.geodesy import GeoOrigin, Pose
 from coopdrive.v2x.messages import DetectedObject, ObjectClass, Sdsm
 from coopdrive.v2x.sdsm import decode_sdsm
 from coopdrive.v2x.writer import SdsmWriter
-from coopdrive.v2x.tokens import CLASS_DEFAULT_SIZE, TOKEN_FEATURES, object_tokens
+from coopdrive.v2x.tokens import CLASS_DEFAULT_SIZE, TOKEN_DIM, TOKEN_FEATURES, TokenFeature, object_tokens
 
 ORIGIN = GeoOrigin(48.137, 11.575, 520.0)
 RSU_AT = (20.0, -15.0, 6.0)
@@ -34,6 +34,8 @@ def make(objs_world, now_s=10.0, content="vehicle", **kw):
 
 def test_feature_order():
     assert TOKEN_FEATURES == ("x", "y", "z", "l", "w", "h", "sin", "cos", "vx", "vy", "c_veh", "c_ped", "c_cyc")
+    assert TOKEN_DIM == len(TOKEN_FEATURES) == 13 and [int(f) for f in TokenFeature] == list(range(TOKEN_DIM))
+    assert (TokenFeature.SIN_HEADING, TokenFeature.IS_VEHICLE) == (TOKEN_FEATURES.index("sin"), TOKEN_FEATURES.index("c_veh"))
 
 
 def test_tokens_in_the_ego_frame():
