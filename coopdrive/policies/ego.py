@@ -25,8 +25,8 @@ import numpy as np
 from coopdrive.config import check
 from coopdrive.conventions import PLAN_DT_S, PLAN_STEPS
 from coopdrive.policies.expert import EnvExpert, Expert, ExpertParams
-from coopdrive.policies.idm import (Decision, IdmParams, Obstacles, constant_velocity,
-                                    plan_along_path)
+from coopdrive.policies.idm import Decision, IdmParams, plan_along_path
+from coopdrive.policies.prediction import Obstacles, constant_velocity
 from coopdrive.policies.registry import register
 from coopdrive.sim.truth import ObjectClass
 from coopdrive.v2x.tokens import TokenFeature as T

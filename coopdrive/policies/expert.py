@@ -25,7 +25,8 @@ import numpy as np
 
 from coopdrive.conventions import ROUTE_AHEAD_POINTS, ROUTE_SPACING_M
 from coopdrive.geometry import world_to_frame, wrap_angle
-from coopdrive.policies.idm import Decision, IdmParams, Obstacles, plan_along_path
+from coopdrive.policies.idm import Decision, IdmParams, plan_along_path
+from coopdrive.policies.prediction import Obstacles
 from coopdrive.policies.registry import register
 from coopdrive.sim.truth import ObjectClass, Snapshot
 from coopdrive.sim.vrus import Phase

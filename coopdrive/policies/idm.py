@@ -12,8 +12,8 @@ How a plan is made (every 0.5 s, in the ego frame, x forward, y left):
    returns to it from a lateral offset within ``RETURN_S`` (and no less than
    ``RETURN_MIN_M`` of travel: creeping, a 2 s return would be a sideways lurch);
 2. conflict zones: for every road user, the first place along the path where the
-   ego's (enlarged) box would meet that user's predicted boxes at any time of the
-   horizon gives a stop line in front of it;
+   ego's (enlarged) box would meet that user's predicted boxes (:mod:`.prediction`, made
+   by the caller) at any time of the horizon gives a stop line in front of it;
 3. proposals, as in NAVSIM's PDM-Closed: IDM speed profiles toward a few target speeds
    behind the leader in the ego's corridor, one IDM stop in front of each conflict
    zone, and an emergency stop; an optional rule hint (a standing obstacle, e.g. the
@@ -34,6 +34,7 @@ import numpy as np
 from coopdrive.config import check
 from coopdrive.conventions import PLAN_DT_S, PLAN_STEPS, STANDING_MPS, STOP_JAM_M
 from coopdrive.geometry import Polyline, box_corners, curve_speeds, paired_boxes_overlap
+from coopdrive.policies.prediction import Obstacles
 
 CHECK_DT_S = 0.25  # [s] resolution of the predictions and of the time-space check
 IDM_DT_S = 0.05  # [s] integration step of the IDM rollouts
@@ -86,51 +87,6 @@ class IdmParams:
     def times(self) -> np.ndarray:
         """(T,) [s] instants of the predictions and checks, CHECK_DT_S .. horizon_s."""
         return CHECK_DT_S * np.arange(1, int(round(self.horizon_s / CHECK_DT_S)) + 1)
-
-
-@dataclass(frozen=True)
-class Obstacles:
-    """Other road users in the ego frame now (K rows) and their predicted boxes."""
-
-    position: np.ndarray  # (K, 2) [m] box centres now
-    heading: np.ndarray  # (K,) [rad] relative to the ego's heading
-    length: np.ndarray  # (K,) [m]
-    width: np.ndarray  # (K,) [m]
-    future: np.ndarray  # (K, T, 2) [m] predicted centres at IdmParams.times
-    future_heading: np.ndarray  # (K, T) [rad] predicted headings
-    vulnerable: np.ndarray | None = None  # (K,) bool pedestrians and cyclists (None: by size)
-
-    def __post_init__(self) -> None:
-        if self.vulnerable is None:  # no class known: small footprints are people
-            object.__setattr__(self, "vulnerable", (np.asarray(self.length) < 2.5) & (np.asarray(self.width) < 1.2))
-
-    def __len__(self) -> int:
-        return int(self.position.shape[0])
-
-    @staticmethod
-    def empty(steps: int) -> "Obstacles":
-        z = np.zeros(0)
-        return Obstacles(np.zeros((0, 2)), z, z, z, np.zeros((0, steps, 2)), np.zeros((0, steps)), np.zeros(0, bool))
-
-    def concat(self, other: "Obstacles") -> "Obstacles":
-        fields = ("position", "heading", "length", "width", "future", "future_heading", "vulnerable")
-        return Obstacles(*(np.concatenate([getattr(self, f), getattr(other, f)]) for f in fields))
-
-    def select(self, keep: np.ndarray) -> "Obstacles":
-        return Obstacles(self.position[keep], self.heading[keep], self.length[keep], self.width[keep],
-                         self.future[keep], self.future_heading[keep], self.vulnerable[keep])
-
-
-def constant_velocity(position: np.ndarray, velocity: np.ndarray, heading: np.ndarray, length: np.ndarray,
-                      width: np.ndarray, times: np.ndarray, vulnerable: np.ndarray | None = None) -> Obstacles:
-    """Obstacles predicted at constant velocity (what an ego without intent knowledge can do)."""
-    position = np.asarray(position, dtype=np.float64).reshape(-1, 2)
-    velocity = np.asarray(velocity, dtype=np.float64).reshape(-1, 2)
-    heading = np.asarray(heading, dtype=np.float64).reshape(-1)
-    future = position[:, None] + velocity[:, None] * times[None, :, None]  # (K, T, 2)
-    return Obstacles(position, heading, np.asarray(length, float).reshape(-1), np.asarray(width, float).reshape(-1),
-                     future, np.repeat(heading[:, None], len(times), axis=1),
-                     None if vulnerable is None else np.asarray(vulnerable, dtype=bool).reshape(-1))
 
 
 def _ego_boxes(path: Polyline, s: np.ndarray, length: float, width: float, p: IdmParams,

@@ -193,7 +193,7 @@ def distance_to_standing(route, progress: float, speed: float, length: float, wi
     """[m] from a vehicle's front bumper to where it must stop short of the first of
     ``boxes`` (K, 4, 2) (slow vehicles as they stand) that its route runs into within
     its braking distance plus ``WATCH_MARGIN_M``; inf if none. The per-frame watch on
-    the egos (World._watch_egos): an ego is a policy that may stop anywhere at any
+    the egos (TrafficRegulation.watch_egos): an ego is a policy that may stop anywhere at any
     moment, which the 0.5 s right-of-way check sees up to half a second late."""
     reach = speed * speed / (2 * WATCH_BRAKE) + WATCH_MARGIN_M
     ds = BLOCK_SAMPLES_M[BLOCK_SAMPLES_M <= reach]

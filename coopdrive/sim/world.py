@@ -3,8 +3,9 @@ occluders, pedestrians and cyclists, and plan-following egos, on its own 10 Hz l
 
 One :meth:`World.step` is a policy step of 0.5 s = 5 frames of 0.1 s. In each frame:
 egos apply their plan follower's command (or a given control); traffic gets its stop points
-(people on crosswalks; right of way every 0.5 s); highway-env's vehicles act and move;
-pedestrians and cyclists move; collisions are tested. At the end of a step traffic
+(people on crosswalks; right of way every 0.5 s: :mod:`.regulation`); highway-env's vehicles
+act and move; pedestrians and cyclists move; collisions are tested and crashes handled
+(:mod:`.collisions`, :mod:`.crashes`). At the end of a step traffic
 that has left is removed and new traffic may enter. Everything the outside sees is in
 the world frame (sim/frames.py is the only converter) and every draw comes from
 generators seeded by :meth:`World.reset`.
@@ -17,23 +18,21 @@ from typing import Callable, Sequence
 import numpy as np
 
 from coopdrive.config import ConfigError
-from coopdrive.conventions import FRAME_DT_S, FRAMES_PER_STEP, STANDING_MPS, STOP_JAM_M
-from coopdrive.geometry import box_corners
-from coopdrive.sim import rules
-from coopdrive.sim.collisions import frame_contacts
+from coopdrive.conventions import FRAME_DT_S, FRAMES_PER_STEP
+from coopdrive.sim.crashes import resolve_contacts
 from coopdrive.sim.ego import EgoStatus, EgoVehicle, check_egos, choose_starts
 from coopdrive.sim.frames import hw_to_world_heading, hw_to_world_xy
 from coopdrive.sim.lanemap import ground_map, lane_map
 from coopdrive.sim.occluders import check_off_lanes, path_blocked, place_occluders
 from coopdrive.sim.roads import build_layout
 from coopdrive.sim.routes import NavCommand, Route, RouteBook
-from coopdrive.sim.traffic import TrafficVehicle, WorldRoad, next_road_of
+from coopdrive.sim.regulation import TrafficRegulation
+from coopdrive.sim.traffic import TrafficVehicle, WorldRoad
 from coopdrive.sim.truth import ObjectClass, Occluder, Snapshot
 from coopdrive.sim.vrus import VruPopulation
 
 SPAWN_CLEARANCE_M = 15.0  # [m] a new vehicle needs this much room to everyone else (highway-env: 15)
 SPAWN_S_M = 5.0  # [m] where new vehicles enter along their entry lane (highway-env: 5 + N(0, 1))
-WATCH_CROSSING_DEG = 30.0  # [deg] an ego heading this far off a vehicle's heading crosses its path
 LEAVE_MARGIN_LENGTHS = 4.0  # vehicles this many lengths before their route's end leave (highway-env: 4)
 
 
@@ -66,8 +65,9 @@ class World:
         self.egos: list[EgoVehicle] = []
         self.traffic: list[TrafficVehicle] = []
         self.road: WorldRoad | None = None
+        self.regulation = TrafficRegulation(self)  # where each vehicle must stop, every frame
 
-    def _occluder_geometry(self) -> tuple[list[np.ndarray], np.ndarray]:
+    def _measure_occluders(self) -> tuple[list[np.ndarray], np.ndarray]:
         """Occluder polygons and their (O, 4) bounds (x_min, y_min, x_max, y_max) [m]."""
         polys = [o.polygon for o in self.occluders]
         bounds = np.array([[*p.min(axis=0), *p.max(axis=0)] for p in polys]).reshape(-1, 4)
@@ -99,10 +99,10 @@ class World:
         self._uid = 0
         self.time_s = 0.0
         self._frame_count = 0
-        self._yields: frozenset = frozenset()
+        self.regulation.reset()
         self._kin = None
         self.occluders = place_occluders(sc.occluders, self.rng_occ)
-        self._occ_geom = self._occluder_geometry()
+        self.occluder_geometry = self._measure_occluders()
         self.road = WorldRoad(self.layout.network, self.rng_traffic)
         self.egos, self.traffic = [], []
         ego_plan = choose_starts(self.scenario.egos, self.layout, self.routes, self.rng_ego)  # before traffic: ids and routes do not depend on it
@@ -218,6 +218,10 @@ class World:
         self._end_of_step()
         return self.snapshot()
 
+    def invalidate_kinematics(self) -> None:
+        """A vehicle moved or stopped outside highway-env's step: recompute the cache."""
+        self._kin = None
+
     def _frame(self, controls) -> None:
         for i, ego in enumerate(self.egos):
             if controls is not None:
@@ -225,28 +229,28 @@ class World:
             else:
                 ego.drive(self.time_s)
         if self.layout.right_of_way and self._frame_count % FRAMES_PER_STEP == 0:
-            self._regulate()
-        self._stop_gaps()
-        self._watch_egos()
+            self.regulation.right_of_way()
+        self.regulation.stop_gaps()
+        self.regulation.watch_egos()
         before = [v.position.copy() for v in self.road.vehicles]
         self.road.act()
         self.road.step(FRAME_DT_S)
         self._kin = None  # vehicles moved: recompute their world-frame state once
-        snap_xy, snap_vel = self._vehicle_kinematics()
+        snap_xy, snap_vel = self.vehicle_kinematics()
         vs = self.road.vehicles
         self.vrus.step(FRAME_DT_S, self.rng_vru, self._new_uid, self.crosswalk_centers, snap_xy, snap_vel,
                        vehicle_heading=hw_to_world_heading(np.array([v.heading for v in vs], dtype=np.float64)),
                        vehicle_size=np.array([(v.LENGTH, v.WIDTH) for v in vs], dtype=np.float64).reshape(-1, 2))
-        self._collide(before)
+        resolve_contacts(self, before)
         for v in self.traffic:
             if v.crashed:
                 v.crashed_time_s += FRAME_DT_S
         self.time_s += FRAME_DT_S
         self._frame_count += 1
 
-    def _vehicle_kinematics(self) -> tuple[np.ndarray, np.ndarray]:
+    def vehicle_kinematics(self) -> tuple[np.ndarray, np.ndarray]:
         """World positions (V, 2) [m] and velocities (V, 2) [m/s] of road.vehicles (cached
-        until the vehicles move or the list changes)."""
+        until the vehicles move or the list changes: :meth:`invalidate_kinematics`)."""
         vs = self.road.vehicles
         if self._kin is not None and self._kin[0] == len(vs):
             return self._kin[1], self._kin[2]
@@ -257,134 +261,6 @@ class World:
         vel = hw_to_world_xy(state[:, 3:4] * np.stack([np.cos(state[:, 2]), np.sin(state[:, 2])], axis=-1))
         self._kin = (len(vs), xy, vel)
         return xy, vel
-
-    def _regulate(self) -> None:
-        vs = self.road.vehicles
-        if len(vs) < 2:
-            return
-        xy, _ = self._vehicle_kinematics()
-        stop, hard, self._yields = rules.right_of_way(
-            routes=[v.itinerary for v in vs], progress=np.array([v.route_progress for v in vs]),
-            speed=np.array([v.speed for v in vs]), position=xy,
-            heading=hw_to_world_heading(np.array([v.heading for v in vs])),
-            length=np.array([v.LENGTH for v in vs]), width=np.array([v.WIDTH for v in vs]),
-            priority=np.array([v.lane.priority for v in vs]), road_key=[v.lane_index[:2] for v in vs],
-            next_key=[next_road_of(v, v.lane_index) for v in vs],
-            uid=np.array([v.uid for v in vs]), previous=self._yields,
-        )
-        for v, s, h in zip(vs, stop, hard):
-            front = v.route_progress + v.LENGTH / 2
-            if np.isfinite(s) and not h:
-                s = self._before_crosswalk(v, float(s), front)
-            v.yield_stop_s = float(s)
-            v.stop_hard = bool(h)
-
-    def _before_crosswalk(self, v, stop_s: float, front: float) -> float:
-        """A right-of-way stop point (front bumper, route arc length [m]) moved back to
-        before a crosswalk that the standing vehicle would cover: a car yielding at the
-        junction edge otherwise waits on the crosswalk, where people walk into it. Left
-        as it is once the bumper is already onto that crosswalk (backing up is no option)."""
-        for _, entry, exit_ in self.routes.crosswalks(*v.cw_key):
-            line = entry - rules.CROSSWALK_MARGIN_M
-            if stop_s > line and stop_s - v.LENGTH - STOP_JAM_M < exit_ and front <= line + 0.5:
-                return min(stop_s, line)
-        return stop_s
-
-    def _stop_gaps(self) -> None:
-        """Where each vehicle must stop: crosswalks in use and right-of-way points.
-
-        Traffic brakes for ``stop_gap``; egos only carry it (``EgoVehicle.stop_gap``) as a
-        hint for scripted drivers, their policy decides.
-        """
-        vs = self.road.vehicles
-        if not vs:
-            return
-        front = np.array([v.route_progress + v.LENGTH / 2 for v in vs])
-        if self.layout.crosswalks and self.scenario.traffic.crosswalk_yield:
-            on, ready = self.vrus.crosswalk_state()
-            ivs = [self.routes.crosswalks(*v.cw_key) for v in vs]
-            k = max(len(iv) for iv in ivs)
-            padded = np.full((len(vs), k, 3), -1.0)
-            for r, iv in enumerate(ivs):
-                padded[r, :len(iv)] = iv
-            cw = rules.crosswalk_gaps(front, np.array([v.speed for v in vs]), padded, on, ready)
-        else:
-            cw = np.full(len(vs), np.inf)
-        for v, g, f in zip(vs, cw, front):
-            y = v.yield_stop_s - f
-            # past its stop point it is in the conflict already: clear the junction rather
-            # than park in the crossing path (slow or not); a hard stop (someone standing
-            # in its way) is never skipped
-            committed = y < -rules.PAST_STOP_M and not v.stop_hard
-            v.crosswalk_gap, v.yield_gap = g, (np.inf if committed else max(y, 0.0))
-            v.stop_gap = min(v.crosswalk_gap, v.yield_gap)
-
-    def _watch_egos(self) -> None:
-        """Every frame, traffic checks that no ego stands in its way within braking
-        distance, and brakes hard (``stop_hard``) to stop short of it, or does not move
-        off into it. The right-of-way check does this for everyone every 0.5 s; egos get it
-        each frame because they follow a policy, not the rules, and can stop anywhere
-        between two checks. Watched: slow egos, and egos crossing its path at any speed
-        (a following one is IDM's business)."""
-        if not self.egos or not self.traffic:
-            return
-        e_xy = np.array([e.world_xy for e in self.egos])
-        e_head = np.array([e.world_heading for e in self.egos])
-        e_slow = np.array([e.speed < STANDING_MPS for e in self.egos])
-        e_box = box_corners(e_xy, e_head, np.array([e.LENGTH for e in self.egos]),
-                            np.array([e.WIDTH for e in self.egos]))
-        xy, _ = self._vehicle_kinematics()
-        heading = hw_to_world_heading(np.array([v.heading for v in self.traffic]))
-        first = len(self.egos)  # road.vehicles = egos, then traffic
-        speed = np.maximum([float(v.speed) for v in self.traffic], 0.0)  # (T,)
-        length = np.array([v.LENGTH for v in self.traffic])
-        reach = speed ** 2 / (2 * rules.WATCH_BRAKE) + rules.WATCH_MARGIN_M + 0.5 * length + 5.0
-        crossing = np.abs(np.angle(np.exp(1j * (e_head[None] - heading[:, None])))) > np.deg2rad(WATCH_CROSSING_DEG)
-        dist = np.hypot(*(e_xy[None] - xy[first:, None]).transpose(2, 0, 1))  # (T, E)
-        watched = (dist < reach[:, None]) & (e_slow[None] | crossing)  # (T, E): the only pairs worth a path test
-        for k in np.flatnonzero(watched.any(axis=1)):
-            v = self.traffic[k]
-            if v.crashed:
-                continue
-            gap = rules.distance_to_standing(v.itinerary, v.route_progress, float(speed[k]), v.LENGTH, v.WIDTH,
-                                             e_box[watched[k]])
-            if np.isfinite(gap):
-                v.stop_gap = min(v.stop_gap, gap)
-                v.stop_hard = True
-
-    def _collide(self, before: list[np.ndarray]) -> None:
-        vs = self.road.vehicles
-        if not vs:
-            return
-        xy, _ = self._vehicle_kinematics()
-        heading = hw_to_world_heading(np.array([v.heading for v in vs]))
-        size = np.array([(v.LENGTH, v.WIDTH) for v in vs])
-        contacts = frame_contacts(xy, heading, size, self._occ_geom, self.vrus.state() if len(self.vrus) else None)
-        for i, j in contacts.vehicle_pairs:
-            self._crash(vs[i], "vehicle")
-            self._crash(vs[j], "vehicle")
-        for i in contacts.into_occluder:
-            v = vs[i]
-            v.position = before[i]  # solid: it stops where it was, it does not enter
-            v.speed = 0.0
-            v.on_state_update()
-            self._kin = None
-            self._crash(v, "occluder")
-        if len(contacts.vrus_struck):
-            self.vrus.strike(contacts.vrus_struck)
-            for i in contacts.vehicles_striking:
-                self._crash(vs[i], "vru")
-
-    def _crash(self, v, kind: str) -> None:
-        if isinstance(v, EgoVehicle):
-            v.hit_kind = v.hit_kind or kind
-        elif not v.crashed:
-            # the impact stops a background vehicle where it is: highway-env lets a wreck
-            # coast on with its steering at zero (it decelerates at -speed), so a crash
-            # between two of them in the junction slid into a third, often the ego
-            v.speed = 0.0
-            self._kin = None
-        v.crashed = True
 
     def _end_of_step(self) -> None:
         tc = self.scenario.traffic
@@ -405,7 +281,7 @@ class World:
         vs = self.road.vehicles
         n_v = len(vs)
         if n_v:
-            xy, vel = self._vehicle_kinematics()
+            xy, vel = self.vehicle_kinematics()
             heading = hw_to_world_heading(np.array([v.heading for v in vs], dtype=np.float64))
             size = np.array([[v.LENGTH, v.WIDTH, v.height] for v in vs], dtype=np.float64)
             ids = np.array([v.uid for v in vs], dtype=np.int64)
@@ -431,7 +307,7 @@ class World:
     @property
     def right_of_way_decisions(self) -> frozenset:
         """The latest right-of-way check's (yielder uid, other uid) pairs."""
-        return self._yields
+        return self.regulation.yields
 
     @property
     def done(self) -> bool:

@@ -10,7 +10,8 @@ import pytest
 from coopdrive.config import ConfigError
 from coopdrive.environment.context import VisibleObjects
 from coopdrive.policies.ego import ConstantVelocity, IdmCamera, IdmV2x, V2xParams
-from coopdrive.policies.idm import IdmParams, Obstacles, constant_velocity, plan_along_path
+from coopdrive.policies.idm import IdmParams, plan_along_path
+from coopdrive.policies.prediction import Obstacles, constant_velocity
 from coopdrive.policies.registry import make_agent
 
 ROUTE = np.stack([np.arange(40) * 2.5, np.zeros(40)], axis=-1)  # straight ahead, 100 m

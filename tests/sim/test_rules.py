@@ -78,10 +78,10 @@ def test_a_slow_car_past_its_stop_point_clears_the_junction():
     world = _alone()
     car = world.add_traffic(("o0", "ir0", 0), "straight", s_m=80.0, speed_mps=0.5)
     car.yield_stop_s = car.route_progress - 3.0  # its stop point lies behind it
-    world._stop_gaps()
+    world.regulation.stop_gaps()
     assert not np.isfinite(car.stop_gap), "parked in the crossing path"
     car.stop_hard = True  # but never past someone standing in its way
-    world._stop_gaps()
+    world.regulation.stop_gaps()
     assert car.stop_gap == 0.0
 
 
@@ -130,13 +130,13 @@ def test_a_wreck_stops_where_it_crashed():
     b = world.add_traffic(("o3", "ir3", 0), "straight", s_m=92.0, speed_mps=9.0)
     for v in (a, b):  # both ignore the rules: they meet in the junction
         v.stop_gap = np.inf
-    rules_off = world._regulate, world._stop_gaps, world._watch_egos
-    world._regulate = world._stop_gaps = world._watch_egos = lambda: None
+    reg = world.regulation
+    reg.right_of_way = reg.stop_gaps = reg.watch_egos = lambda: None  # the rules off, on this world only
     for _ in range(8):
         world.step(controls=[(0.0, 0.0)])
         if a.crashed:
             break
-    world._regulate, world._stop_gaps, world._watch_egos = rules_off
+    del reg.right_of_way, reg.stop_gaps, reg.watch_egos  # and on again
     assert a.crashed and b.crashed
     assert a.speed == 0.0 and b.speed == 0.0  # not coasting on, steering at zero, into a third
     where = a.position.copy()
@@ -180,10 +180,10 @@ def test_traffic_watches_an_ego_that_stops_between_two_right_of_way_checks():
     world.step(controls=[(0.0, 0.0)])
     car = world.add_traffic(("o3", "ir3", 0), "straight", s_m=96.0, speed_mps=9.0)  # ~10 m from the ego box
     _ego_standing_at(world, ("ir0", "il2", 0), 10.0)  # appears in the junction, in the car's way
-    world._kin = None
-    world._stop_gaps()
+    world.invalidate_kinematics()
+    world.regulation.stop_gaps()
     assert not car.stop_hard  # the rules have not looked since
-    world._watch_egos()
+    world.regulation.watch_egos()
     assert car.stop_hard and np.isfinite(car.stop_gap)
 
 
@@ -197,9 +197,9 @@ def test_traffic_does_not_move_off_into_an_ego_crossing_in_front_of_it():
     car.on_state_update()
     ego = _ego_standing_at(world, ("ir0", "il2", 0), 10.0)  # crossing 2.5 m in front of it ...
     ego.speed = 4.0  # ... at speed: not "standing", but right in front of it
-    world._kin = None
-    world._stop_gaps()
-    world._watch_egos()
+    world.invalidate_kinematics()
+    world.regulation.stop_gaps()
+    world.regulation.watch_egos()
     assert car.stop_hard and car.stop_gap < 10.0
 
 
@@ -209,7 +209,7 @@ def test_traffic_following_an_ego_is_left_to_idm():
     ego = _ego_standing_at(world, ("o0", "ir0", 0), 70.0)
     ego.speed = 8.0  # driving ahead of the car on its lane
     car = world.add_traffic(("o0", "ir0", 0), "straight", s_m=60.0, speed_mps=8.0)
-    world._kin = None
-    world._stop_gaps()
-    world._watch_egos()
+    world.invalidate_kinematics()
+    world.regulation.stop_gaps()
+    world.regulation.watch_egos()
     assert not car.stop_hard

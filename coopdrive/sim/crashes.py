@@ -1,0 +1,54 @@
+"""Crash handling: what a frame's contacts do to the road users involved.
+
+:mod:`coopdrive.sim.collisions` finds the contacts (vehicle-vehicle, vehicle-occluder,
+vehicle-pedestrian/cyclist); this module applies their consequences: a crashed ego keeps
+the kind of its first hit, a background vehicle stops where it crashed, a vehicle does not
+enter a building, and struck pedestrians and cyclists are marked.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from coopdrive.sim.collisions import frame_contacts
+from coopdrive.sim.ego import EgoVehicle
+from coopdrive.sim.frames import hw_to_world_heading
+
+
+def resolve_contacts(world, before: list[np.ndarray]) -> None:
+    """Test the frame's contacts and crash whoever is in one; ``before`` holds each of
+    ``world.road.vehicles``' highway-env positions before the frame moved them."""
+    vs = world.road.vehicles
+    if not vs:
+        return
+    xy, _ = world.vehicle_kinematics()
+    heading = hw_to_world_heading(np.array([v.heading for v in vs]))
+    size = np.array([(v.LENGTH, v.WIDTH) for v in vs])
+    contacts = frame_contacts(xy, heading, size, world.occluder_geometry, world.vrus.state() if len(world.vrus) else None)
+    for i, j in contacts.vehicle_pairs:
+        crash(world, vs[i], "vehicle")
+        crash(world, vs[j], "vehicle")
+    for i in contacts.into_occluder:
+        v = vs[i]
+        v.position = before[i]  # solid: it stops where it was, it does not enter
+        v.speed = 0.0
+        v.on_state_update()
+        world.invalidate_kinematics()
+        crash(world, v, "occluder")
+    if len(contacts.vrus_struck):
+        world.vrus.strike(contacts.vrus_struck)
+        for i in contacts.vehicles_striking:
+            crash(world, vs[i], "vru")
+
+
+def crash(world, v, kind: str) -> None:
+    """Vehicle ``v`` crashed into a ``kind`` ("vehicle", "occluder" or "vru")."""
+    if isinstance(v, EgoVehicle):
+        v.hit_kind = v.hit_kind or kind
+    elif not v.crashed:
+        # the impact stops a background vehicle where it is: highway-env lets a wreck
+        # coast on with its steering at zero (it decelerates at -speed), so a crash
+        # between two of them in the junction slid into a third, often the ego
+        v.speed = 0.0
+        world.invalidate_kinematics()
+    v.crashed = True

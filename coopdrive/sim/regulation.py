@@ -1,0 +1,128 @@
+"""Traffic regulation: every frame, where each vehicle of the world must stop.
+
+The rules themselves (who yields to whom, how far a crosswalk's stop line lies, how far
+a vehicle may roll toward someone standing in its way) are :mod:`coopdrive.sim.rules`'s
+pure functions; this module applies them to the world's vehicles and writes the result
+onto each one: ``yield_stop_s``, ``stop_hard``, ``crosswalk_gap``, ``yield_gap`` and
+``stop_gap``. Traffic brakes for ``stop_gap``; egos only carry it (``EgoVehicle.stop_gap``)
+as a hint for scripted drivers, their policy decides.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from coopdrive.conventions import STANDING_MPS, STOP_JAM_M
+from coopdrive.geometry import box_corners
+from coopdrive.sim import rules
+from coopdrive.sim.frames import hw_to_world_heading
+from coopdrive.sim.traffic import next_road_of
+
+WATCH_CROSSING_DEG = 30.0  # [deg] an ego heading this far off a vehicle's heading crosses its path
+
+
+class TrafficRegulation:
+    """The regulation of one :class:`~coopdrive.sim.world.World`, with the one piece of
+    state it carries from check to check: the latest right-of-way decisions."""
+
+    def __init__(self, world):
+        self.world = world
+        self.yields: frozenset = frozenset()  # (yielder uid, other uid) of the latest right-of-way check
+
+    def reset(self) -> None:
+        self.yields = frozenset()
+
+    def right_of_way(self) -> None:
+        """Right-of-way stop points (every 0.5 s): ``yield_stop_s`` and ``stop_hard`` of
+        every vehicle, from :func:`rules.right_of_way`."""
+        world = self.world
+        vs = world.road.vehicles
+        if len(vs) < 2:
+            return
+        xy, _ = world.vehicle_kinematics()
+        stop, hard, self.yields = rules.right_of_way(
+            routes=[v.itinerary for v in vs], progress=np.array([v.route_progress for v in vs]),
+            speed=np.array([v.speed for v in vs]), position=xy,
+            heading=hw_to_world_heading(np.array([v.heading for v in vs])),
+            length=np.array([v.LENGTH for v in vs]), width=np.array([v.WIDTH for v in vs]),
+            priority=np.array([v.lane.priority for v in vs]), road_key=[v.lane_index[:2] for v in vs],
+            next_key=[next_road_of(v, v.lane_index) for v in vs],
+            uid=np.array([v.uid for v in vs]), previous=self.yields,
+        )
+        for v, s, h in zip(vs, stop, hard):
+            front = v.route_progress + v.LENGTH / 2
+            if np.isfinite(s) and not h:
+                s = self._before_crosswalk(v, float(s), front)
+            v.yield_stop_s = float(s)
+            v.stop_hard = bool(h)
+
+    def _before_crosswalk(self, v, stop_s: float, front: float) -> float:
+        """A right-of-way stop point (front bumper, route arc length [m]) moved back to
+        before a crosswalk that the standing vehicle would cover: a car yielding at the
+        junction edge otherwise waits on the crosswalk, where people walk into it. Left
+        as it is once the bumper is already onto that crosswalk (backing up is no option)."""
+        for _, entry, exit_ in self.world.routes.crosswalks(*v.cw_key):
+            line = entry - rules.CROSSWALK_MARGIN_M
+            if stop_s > line and stop_s - v.LENGTH - STOP_JAM_M < exit_ and front <= line + 0.5:
+                return min(stop_s, line)
+        return stop_s
+
+    def stop_gaps(self) -> None:
+        """Where each vehicle must stop: crosswalks in use and right-of-way points."""
+        world = self.world
+        vs = world.road.vehicles
+        if not vs:
+            return
+        front = np.array([v.route_progress + v.LENGTH / 2 for v in vs])
+        if world.layout.crosswalks and world.scenario.traffic.crosswalk_yield:
+            on, ready = world.vrus.crosswalk_state()
+            ivs = [world.routes.crosswalks(*v.cw_key) for v in vs]
+            k = max(len(iv) for iv in ivs)
+            padded = np.full((len(vs), k, 3), -1.0)
+            for r, iv in enumerate(ivs):
+                padded[r, :len(iv)] = iv
+            cw = rules.crosswalk_gaps(front, np.array([v.speed for v in vs]), padded, on, ready)
+        else:
+            cw = np.full(len(vs), np.inf)
+        for v, g, f in zip(vs, cw, front):
+            y = v.yield_stop_s - f
+            # past its stop point it is in the conflict already: clear the junction rather
+            # than park in the crossing path (slow or not); a hard stop (someone standing
+            # in its way) is never skipped
+            committed = y < -rules.PAST_STOP_M and not v.stop_hard
+            v.crosswalk_gap, v.yield_gap = g, (np.inf if committed else max(y, 0.0))
+            v.stop_gap = min(v.crosswalk_gap, v.yield_gap)
+
+    def watch_egos(self) -> None:
+        """Every frame, traffic checks that no ego stands in its way within braking
+        distance, and brakes hard (``stop_hard``) to stop short of it, or does not move
+        off into it. The right-of-way check does this for everyone every 0.5 s; egos get it
+        each frame because they follow a policy, not the rules, and can stop anywhere
+        between two checks. Watched: slow egos, and egos crossing its path at any speed
+        (a following one is IDM's business)."""
+        world = self.world
+        if not world.egos or not world.traffic:
+            return
+        e_xy = np.array([e.world_xy for e in world.egos])
+        e_head = np.array([e.world_heading for e in world.egos])
+        e_slow = np.array([e.speed < STANDING_MPS for e in world.egos])
+        e_box = box_corners(e_xy, e_head, np.array([e.LENGTH for e in world.egos]),
+                            np.array([e.WIDTH for e in world.egos]))
+        xy, _ = world.vehicle_kinematics()
+        heading = hw_to_world_heading(np.array([v.heading for v in world.traffic]))
+        first = len(world.egos)  # road.vehicles = egos, then traffic
+        speed = np.maximum([float(v.speed) for v in world.traffic], 0.0)  # (T,)
+        length = np.array([v.LENGTH for v in world.traffic])
+        reach = speed ** 2 / (2 * rules.WATCH_BRAKE) + rules.WATCH_MARGIN_M + 0.5 * length + 5.0
+        crossing = np.abs(np.angle(np.exp(1j * (e_head[None] - heading[:, None])))) > np.deg2rad(WATCH_CROSSING_DEG)
+        dist = np.hypot(*(e_xy[None] - xy[first:, None]).transpose(2, 0, 1))  # (T, E)
+        watched = (dist < reach[:, None]) & (e_slow[None] | crossing)  # (T, E): the only pairs worth a path test
+        for k in np.flatnonzero(watched.any(axis=1)):
+            v = world.traffic[k]
+            if v.crashed:
+                continue
+            gap = rules.distance_to_standing(v.itinerary, v.route_progress, float(speed[k]), v.LENGTH, v.WIDTH,
+                                             e_box[watched[k]])
+            if np.isfinite(gap):
+                v.stop_gap = min(v.stop_gap, gap)
+                v.stop_hard = True
