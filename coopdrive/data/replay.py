@@ -28,6 +28,8 @@ from typing import Mapping
 import numpy as np
 
 from coopdrive.data import schema as S
+from coopdrive.geometry import frame_to_world, rotate, world_to_frame, wrap_angle
+from coopdrive.v2x.tokens import TokenFeature as T
 
 _LOCALISATION, _DETECTION, _CHANNEL = 1, 2, 3  # stream tags of the per-row generators
 
@@ -86,19 +88,16 @@ def noisy_poses(options: ReplayOptions, episode_seed: int, steps: np.ndarray, ag
     for i, (step, agent) in enumerate(zip(steps, agents)):
         e = _rng(options, episode_seed, step, _agent_index(agent), _LOCALISATION).standard_normal(3)
         out[i] += e * (pos, pos, head)
-    out[:, 2] = (out[:, 2] + np.pi) % (2 * np.pi) - np.pi
+    out[:, 2] = wrap_angle(out[:, 2])
     return out
 
 
 def _to_world(xy: np.ndarray, pose: np.ndarray) -> np.ndarray:
-    c, s = math.cos(pose[2]), math.sin(pose[2])
-    return np.stack([c * xy[..., 0] - s * xy[..., 1] + pose[0], s * xy[..., 0] + c * xy[..., 1] + pose[1]], -1)
+    return frame_to_world(xy, pose[:2], float(pose[2]))
 
 
 def _to_ego(xy: np.ndarray, pose: np.ndarray) -> np.ndarray:
-    c, s = math.cos(pose[2]), math.sin(pose[2])
-    dx, dy = xy[..., 0] - pose[0], xy[..., 1] - pose[1]
-    return np.stack([c * dx + s * dy, -s * dx + c * dy], -1)
+    return world_to_frame(xy, pose[:2], float(pose[2]))
 
 
 def move_tokens(tokens: np.ndarray, mask: np.ndarray, old: np.ndarray, new: np.ndarray) -> np.ndarray:
@@ -107,12 +106,13 @@ def move_tokens(tokens: np.ndarray, mask: np.ndarray, old: np.ndarray, new: np.n
     if not mask.any():
         return out
     t = tokens[mask].astype(np.float64)
-    out_xy = _to_ego(_to_world(t[:, :2], old), new)
+    out_xy = _to_ego(_to_world(t[:, [T.X, T.Y]], old), new)
     dh = old[2] - new[2]  # a heading relative to the ego changes by the change of the ego's heading
     c, s = math.cos(dh), math.sin(dh)
-    sin_r, cos_r = t[:, 6] * c + t[:, 7] * s, t[:, 7] * c - t[:, 6] * s
-    v = np.stack([c * t[:, 8] - s * t[:, 9], s * t[:, 8] + c * t[:, 9]], -1)
-    t[:, 0:2], t[:, 6], t[:, 7], t[:, 8:10] = out_xy, sin_r, cos_r, v
+    sin_h, cos_h = t[:, T.SIN_HEADING], t[:, T.COS_HEADING]
+    sin_r, cos_r = sin_h * c + cos_h * s, cos_h * c - sin_h * s
+    v = rotate(t[:, [T.VX, T.VY]], dh)
+    t[:, [T.X, T.Y]], t[:, T.SIN_HEADING], t[:, T.COS_HEADING], t[:, [T.VX, T.VY]] = out_xy, sin_r, cos_r, v
     out[mask] = t.astype(np.float32)
     return out
 

@@ -21,6 +21,7 @@ import numpy as np
 from coopdrive.data import schema as S
 from coopdrive.data.sources import EpisodeSpec
 from coopdrive.data.v2x_pipeline import ReplayContext, RsuSite
+from coopdrive.geometry import world_to_frame, wrap_angle
 
 STEP_S = 0.5  # [s] policy step
 SIZES = {0: (4.5, 1.8, 1.5), 1: (0.5, 0.5, 1.7), 2: (1.8, 0.6, 1.7)}  # class -> (l, w, h) [m]
@@ -148,7 +149,7 @@ class _World:
     def advance(self) -> None:
         mid = self.heading + 0.5 * self.yaw_rate * STEP_S
         self.pos = self.pos + STEP_S * self.speed[:, None] * np.stack([np.cos(mid), np.sin(mid)], -1)
-        self.heading = (self.heading + self.yaw_rate * STEP_S + np.pi) % (2 * np.pi) - np.pi
+        self.heading = wrap_angle(self.heading + self.yaw_rate * STEP_S)
 
     def nav(self, i: int) -> int:
         r = self.yaw_rate[i]
@@ -188,9 +189,7 @@ class _World:
         img = np.empty((3, h, w), dtype=np.uint8)
         img[:, :horizon] = np.array([135, 170, 210], np.uint8)[:, None, None]
         img[:, horizon:] = np.array([90, 90, 90], np.uint8)[:, None, None]
-        c, s = math.cos(self.heading[i]), math.sin(self.heading[i])
-        d = self.pos - self.pos[i]
-        fwd, left = c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]
+        fwd, left = world_to_frame(self.pos, self.pos[i], float(self.heading[i])).T
         focal = FOCAL_PX * w / 192.0
         for j in np.argsort(-fwd):
             if j == i or fwd[j] < 1.0:
@@ -215,9 +214,7 @@ def _lanes_in_ego_frame(pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         lanes.append(np.stack([u, np.full_like(u, off)], -1))
         lanes.append(np.stack([np.full_like(u, off), u], -1))
     world = np.stack(lanes)  # (8, Np, 2)
-    c, s = math.cos(pose[2]), math.sin(pose[2])
-    d = world - pose[:2]
-    ego = np.stack([c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1]], -1)
+    ego = world_to_frame(world, pose[:2], float(pose[2]))
     out = np.zeros((S.MAP_LANES, S.MAP_POINTS, 2), np.float32)
     out[: len(lanes)] = ego
     mask = np.zeros(S.MAP_LANES, bool)

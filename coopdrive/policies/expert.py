@@ -180,25 +180,12 @@ class Expert:
         s_fut = np.where(waiting[:, None], vr.s[:, None] + walking_speed[:, None] * np.maximum(times[None] - start, 0.0),
                          s_fut)
         s_fut = np.minimum(s_fut, vr.s_end[:, None])
-        xy, h = _template_pose(vr, s_fut)
+        xy, h = vr.pose_at(s_fut)
         index = {int(r): k for k, r in enumerate(others)}
         for j in range(n):
             k = index.get(first + j)
             if k is not None and vr.phase[j] != Phase.STRUCK:  # struck VRUs stand where they are
                 future[k], future_h[k] = xy[j], h[j]
-
-
-def _template_pose(vr, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Positions (N, T, 2) and headings (N, T) of each VRU's template at arc lengths (N, T)."""
-    pts = vr.tpl_points[vr.tpl]  # (N, M, 2)
-    m = pts.shape[1]
-    u = np.clip(s / vr.tpl_len[vr.tpl][:, None], 0.0, 1.0) * (m - 1)  # (N, T)
-    k = np.minimum(u.astype(np.int64), m - 2)
-    f = (u - k)[..., None]
-    rows = np.arange(len(k))[:, None]
-    a, b = pts[rows, k], pts[rows, k + 1]  # (N, T, 2)
-    d = b - a
-    return a + f * d, np.arctan2(d[..., 1], d[..., 0])
 
 
 class EnvExpert:

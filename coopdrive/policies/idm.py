@@ -33,7 +33,7 @@ import numpy as np
 
 from coopdrive.config import check
 from coopdrive.conventions import PLAN_DT_S, PLAN_STEPS, STANDING_MPS, STOP_JAM_M
-from coopdrive.geometry import Polyline, box_corners, curve_speeds, paired_boxes_overlap
+from coopdrive.geometry import Polyline, box_corners, curve_speeds, paired_boxes_overlap, wrap_angle
 from coopdrive.policies.prediction import Obstacles
 
 CHECK_DT_S = 0.25  # [s] resolution of the predictions and of the time-space check
@@ -131,7 +131,7 @@ def _beside(path: Polyline, ob: Obstacles, boxes: np.ndarray, length: float, wid
 def _relevant(ob: Obstacles, length: float, width: float) -> np.ndarray:
     """(K,) bool: users that are not followers (behind the ego, heading its way)."""
     behind = ob.position[:, 0] < -0.5 * length
-    same_way = np.abs(np.angle(np.exp(1j * ob.heading))) < np.deg2rad(FOLLOWER_DEG)
+    same_way = np.abs(wrap_angle(ob.heading)) < np.deg2rad(FOLLOWER_DEG)
     beside = np.abs(ob.position[:, 1]) < width + 1.5
     return ~(behind & same_way & beside) | ob.vulnerable
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from coopdrive.conventions import STANDING_MPS, STOP_JAM_M
-from coopdrive.geometry import box_corners
+from coopdrive.geometry import box_corners, wrap_angle
 from coopdrive.sim import rules
 from coopdrive.sim.frames import hw_to_world_heading
 from coopdrive.sim.traffic import next_road_of
@@ -114,7 +114,7 @@ class TrafficRegulation:
         speed = np.maximum([float(v.speed) for v in world.traffic], 0.0)  # (T,)
         length = np.array([v.LENGTH for v in world.traffic])
         reach = speed ** 2 / (2 * rules.WATCH_BRAKE) + rules.WATCH_MARGIN_M + 0.5 * length + 5.0
-        crossing = np.abs(np.angle(np.exp(1j * (e_head[None] - heading[:, None])))) > np.deg2rad(WATCH_CROSSING_DEG)
+        crossing = np.abs(wrap_angle(e_head[None] - heading[:, None])) > np.deg2rad(WATCH_CROSSING_DEG)
         dist = np.hypot(*(e_xy[None] - xy[first:, None]).transpose(2, 0, 1))  # (T, E)
         watched = (dist < reach[:, None]) & (e_slow[None] | crossing)  # (T, E): the only pairs worth a path test
         for k in np.flatnonzero(watched.any(axis=1)):

@@ -98,7 +98,7 @@ class VruPopulation:
         """Positions (N, 2) [m], headings (N,) [rad], speeds (N,) [m/s] and sizes (N, 3) [m]
         (length, width, height) now; computed once per change."""
         if self._derived is None:
-            xy, h = self._pose(self.s)
+            xy, h = self.pose_at(self.s)
             self._derived = (xy, h, self.current_speed(), self.sizes())
         return self._derived
 
@@ -162,20 +162,23 @@ class VruPopulation:
         self._derived = None
 
     # ------------------------------------------------------------------ geometry
-    def _pose(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Positions (N, 2) and headings (N,) at arc lengths ``s`` of each VRU's template."""
+    def pose_at(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Positions (N, ..., 2) and headings (N, ...) [rad] at arc lengths ``s`` (N, ...) [m]
+        of each VRU's own template path (its pose now, or predicted ones), clamped to its ends."""
         pts = self.tpl_points[self.tpl]  # (N, M, 2)
-        u = np.clip(s / self.tpl_len[self.tpl], 0.0, 1.0) * (SAMPLES - 1)
+        s = np.asarray(s, dtype=np.float64)
+        lead = (-1,) + (1,) * (s.ndim - 1)  # broadcast each VRU's row over the trailing axes of s
+        u = np.clip(s / self.tpl_len[self.tpl].reshape(lead), 0.0, 1.0) * (SAMPLES - 1)
         k = np.minimum(u.astype(np.int64), SAMPLES - 2)
-        f = (u - k)[:, None]
-        rows = np.arange(len(k))
+        f = (u - k)[..., None]
+        rows = np.arange(len(k)).reshape(lead)
         a, b = pts[rows, k], pts[rows, k + 1]
         d = b - a
-        return a + f * d, np.arctan2(d[:, 1], d[:, 0])
+        return a + f * d, np.arctan2(d[..., 1], d[..., 0])
 
     def positions(self) -> tuple[np.ndarray, np.ndarray]:
         """(N, 2) positions [m] and (N,) headings [rad], world frame."""
-        return self._pose(self.s)
+        return self.pose_at(self.s)
 
     def walking_speed(self) -> np.ndarray:
         """(N,) [m/s] the pace each would walk at now with nothing in its way (0 while it
@@ -257,7 +260,7 @@ class VruPopulation:
             across = np.abs(-rel[..., 0] * s + rel[..., 1] * c)
             return np.minimum(0.5 * size[None, :, 0] - along, 0.5 * size[None, :, 1] - across) + reach[:, None]
 
-        now, nxt = depth(self._pose(self.s)[0]), depth(self._pose(s_next)[0])
+        now, nxt = depth(self.pose_at(self.s)[0]), depth(self.pose_at(s_next)[0])
         return ((nxt > 0) & (nxt > now + 1e-9)).any(axis=1)
 
     def _gaps(self, centers: np.ndarray, xy: np.ndarray, vel: np.ndarray) -> np.ndarray:

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from coopdrive.geometry import polyline_arclength
+from coopdrive.geometry import polyline_arclength, wrap_angle
 
 LEAD_M = 40.0  # [m] length of the sidewalk lead-in and lead-out of each template
 
@@ -45,7 +45,7 @@ def arc_points(center: np.ndarray, start: np.ndarray, end: np.ndarray, n: int) -
     """(n, 2) points from ``start`` to ``end`` on the shorter circular arc around ``center``."""
     a0 = np.arctan2(*(start - center)[::-1])
     a1 = np.arctan2(*(end - center)[::-1])
-    da = (a1 - a0 + np.pi) % (2 * np.pi) - np.pi
+    da = wrap_angle(a1 - a0)
     r = float(np.hypot(*(start - center)))
     t = a0 + da * np.linspace(0.0, 1.0, n)
     return center + r * np.stack([np.cos(t), np.sin(t)], axis=-1)

@@ -18,11 +18,12 @@ lane with rotation or scaling is an error naming the lane.
 
 from __future__ import annotations
 
-import math
 from typing import Any, Sequence
 
 import numpy as np
 
+from coopdrive.conventions import MAP_LANES, MAP_POINTS
+from coopdrive.geometry import world_to_frame
 from coopdrive.v2x import codec, units as U
 from coopdrive.v2x.errors import V2XValueError
 from coopdrive.v2x.geodesy import GeoOrigin, Pose
@@ -271,22 +272,21 @@ def decode_map(frame: bytes) -> MapMessage:
 
 
 # --------------------------------------------------------------------------- planner input
-def lane_polylines(m: MapMessage, origin: GeoOrigin, ego: Pose, max_lanes: int = 32,
-                   points: int = 10) -> tuple[np.ndarray, np.ndarray]:
+def lane_polylines(m: MapMessage, origin: GeoOrigin, ego: Pose, max_lanes: int = MAP_LANES,
+                   points: int = MAP_POINTS) -> tuple[np.ndarray, np.ndarray]:
     """Lane centre lines in the ego frame (x forward, y left), nearest lanes first.
 
     Returns ``(lanes, mask)``: lanes (max_lanes, points, 2) float32, each lane resampled
     to ``points`` equally spaced points along its length; mask (max_lanes,) bool.
     """
-    cos_e, sin_e = math.cos(ego.heading_rad), math.sin(ego.heading_rad)
     found = []
     for it in m.intersections:
         ref = _ref(it.ref_lat_deg, it.ref_lon_deg, it.ref_alt_m if it.ref_alt_m is not None else origin.alt_m)
         for lane in it.lanes:
             p = np.asarray(lane.nodes_m, dtype=np.float64)  # (N, 2) ENU at the refPoint
             wx, wy, _ = ref.enu_to_enu(origin, p[:, 0], p[:, 1], np.zeros(len(p)))
-            dx, dy = np.asarray(wx) - ego.x_m, np.asarray(wy) - ego.y_m
-            local = np.stack([cos_e * dx + sin_e * dy, -sin_e * dx + cos_e * dy], axis=-1)  # (N, 2)
+            local = world_to_frame(np.stack([np.asarray(wx), np.asarray(wy)], axis=-1), (ego.x_m, ego.y_m),
+                                   ego.heading_rad)  # (N, 2)
             found.append((float(np.min(np.hypot(local[:, 0], local[:, 1]))), lane.lane_id, _resample(local, points)))
     found.sort(key=lambda f: (f[0], f[1]))
     lanes = np.zeros((max_lanes, points, 2), dtype=np.float32)  # (Nl, Np, 2)
