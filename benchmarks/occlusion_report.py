@@ -38,7 +38,7 @@ from coopdrive.sensors.camera import FrontCamera  # noqa: E402
 from coopdrive.sensors.ground import GroundTexture  # noqa: E402
 from coopdrive.sensors.rsu import RsuSensor  # noqa: E402
 from coopdrive.sim.autopilot import RouteFollower  # noqa: E402
-from coopdrive.sim.config import FRAMES_PER_STEP, FRAME_DT_S  # noqa: E402
+from coopdrive.conventions import FRAMES_PER_STEP, FRAME_DT_S  # noqa: E402
 from coopdrive.sim.world import World  # noqa: E402
 from coopdrive.tracking import Tracker  # noqa: E402
 

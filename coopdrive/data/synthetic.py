@@ -18,12 +18,12 @@ from typing import Any, Iterator
 
 import numpy as np
 
+from coopdrive.conventions import STEP_DT_S
 from coopdrive.data import schema as S
 from coopdrive.data.sources import EpisodeSpec
 from coopdrive.data.v2x_pipeline import ReplayContext, RsuSite
 from coopdrive.geometry import world_to_frame, wrap_angle
 
-STEP_S = 0.5  # [s] policy step
 SIZES = {0: (4.5, 1.8, 1.5), 1: (0.5, 0.5, 1.7), 2: (1.8, 0.6, 1.7)}  # class -> (l, w, h) [m]
 COLOURS = np.array([[200, 40, 40], [240, 200, 60], [60, 160, 220]], dtype=np.float64)  # per class
 FOCAL_PX = 80.6  # [px] 192-px wide image, 100 deg horizontal field of view
@@ -78,7 +78,7 @@ class SyntheticSource:
         for step in range(self.steps):
             if step == 3 and spec.episode == self.fail_episode:
                 raise RuntimeError(f"synthetic failure in episode {spec.episode}")
-            t = step * STEP_S
+            t = step * STEP_DT_S
             _spend(self.step_delay_s, self.step_cost_s)
             truth = world.truth()
             tracks = world.rsu_tracks(rng, t) if self.v2x else None
@@ -147,9 +147,9 @@ class _World:
                 "width": self.size[:, 1].copy(), "speed": self.speed.copy()}
 
     def advance(self) -> None:
-        mid = self.heading + 0.5 * self.yaw_rate * STEP_S
-        self.pos = self.pos + STEP_S * self.speed[:, None] * np.stack([np.cos(mid), np.sin(mid)], -1)
-        self.heading = wrap_angle(self.heading + self.yaw_rate * STEP_S)
+        mid = self.heading + 0.5 * self.yaw_rate * STEP_DT_S
+        self.pos = self.pos + STEP_DT_S * self.speed[:, None] * np.stack([np.cos(mid), np.sin(mid)], -1)
+        self.heading = wrap_angle(self.heading + self.yaw_rate * STEP_DT_S)
 
     def nav(self, i: int) -> int:
         r = self.yaw_rate[i]

@@ -13,9 +13,9 @@ clockwise from +x [rad]; an ego frame has x forward, y left, origin at the ego's
 centre. Every function takes and returns numpy arrays and works on whole batches.
 """
 
-from coopdrive.geometry.boxes import (EPS, box_corners, box_intersection_area, box_iou, boxes_overlap,
+from coopdrive.geometry.boxes import (box_corners, box_intersection_area, box_iou, boxes_overlap,
                                       convex_overlap, paired_boxes_overlap, points_in_convex, polygon_area)
-from coopdrive.geometry.frames import (cross2, displacements_to_waypoints, frame_to_world, heading_to_frame, rotate,
+from coopdrive.geometry.frames import (EPS, cross2, displacements_to_waypoints, frame_to_world, heading_to_frame, rotate,
                                        rotation, unit, waypoints_to_displacements, world_to_frame, wrap_angle)
 from coopdrive.geometry.polylines import (CURVATURE_BASE_M, STRAIGHT_MPS, Polyline, curve_speeds, interp_polyline,
                                           polyline_arclength, project_on_polyline)

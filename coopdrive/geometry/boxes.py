@@ -11,9 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from coopdrive.geometry.frames import cross2
-
-EPS = 1e-12  # [m^2] cross products below this count as parallel
+from coopdrive.geometry.frames import EPS, cross2
 
 
 def box_corners(center: np.ndarray, heading: np.ndarray, length: np.ndarray, width: np.ndarray) -> np.ndarray:

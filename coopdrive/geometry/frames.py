@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
+EPS = 1e-12  # [m^2] cross products below this count as parallel
+
 
 def wrap_angle(angle: np.ndarray | float) -> np.ndarray | float:
     """Angles [rad] wrapped to [-pi, pi); a float for a scalar, else an array."""

@@ -8,8 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from coopdrive.geometry.boxes import EPS
-from coopdrive.geometry.frames import cross2
+from coopdrive.geometry.frames import EPS, cross2
 
 
 def polygon_edges(polygons: list[np.ndarray] | tuple[np.ndarray, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -25,6 +24,19 @@ def polygon_edges(polygons: list[np.ndarray] | tuple[np.ndarray, ...]) -> tuple[
     return np.concatenate(starts), np.concatenate(ends), np.concatenate(owner)
 
 
+def _crossing(p0: np.ndarray, d: np.ndarray, q0: np.ndarray, q1: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where the lines p0 + t d and q0 + u (q1 - q0) cross, all pairs: ``p0`` and ``d``
+    (R or 1, 1, 2), segments ``q0``, ``q1`` (E, 2) -> (R, E) not parallel, t and u."""
+    q0 = np.asarray(q0, dtype=np.float64)[None]  # (1, E, 2)
+    e = np.asarray(q1, dtype=np.float64)[None] - q0
+    denom = cross2(d, e)  # (R, E)
+    rel = q0 - p0
+    ok = np.abs(denom) > EPS
+    safe = np.where(ok, denom, 1.0)
+    return ok, cross2(rel, e) / safe, cross2(rel, d) / safe
+
+
 def segment_hits(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
     """(R, E) where segment p0_r -> p1_r crosses segment q0_e -> q1_e, as the fraction t
     in [0, 1] along the p segment; ``inf`` where they do not cross (or are parallel).
@@ -33,17 +45,8 @@ def segment_hits(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray)
     edges of occluders and boxes.
     """
     p0 = np.asarray(p0, dtype=np.float64)[:, None]  # (R, 1, 2)
-    d = np.asarray(p1, dtype=np.float64)[:, None] - p0
-    q0 = np.asarray(q0, dtype=np.float64)[None]  # (1, E, 2)
-    e = np.asarray(q1, dtype=np.float64)[None] - q0
-    denom = cross2(d, e)  # (R, E)
-    rel = q0 - p0
-    ok = np.abs(denom) > EPS
-    safe = np.where(ok, denom, 1.0)
-    t = cross2(rel, e) / safe
-    u = cross2(rel, d) / safe
-    hit = ok & (t >= 0.0) & (t <= 1.0) & (u >= 0.0) & (u <= 1.0)
-    return np.where(hit, t, np.inf)
+    ok, t, u = _crossing(p0, np.asarray(p1, dtype=np.float64)[:, None] - p0, q0, q1)
+    return np.where(ok & (t >= 0.0) & (t <= 1.0) & (u >= 0.0) & (u <= 1.0), t, np.inf)
 
 
 def segments_intersect(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
@@ -56,15 +59,7 @@ def ray_hits(origin: np.ndarray, direction: np.ndarray, q0: np.ndarray, q1: np.n
     ``inf`` where it does not. ``origin`` (2,), ``direction`` (R, 2) (not normalised:
     s is in units of the direction's length)."""
     o = np.asarray(origin, dtype=np.float64).reshape(1, 1, 2)
-    d = np.asarray(direction, dtype=np.float64)[:, None]  # (R, 1, 2)
-    q0 = np.asarray(q0, dtype=np.float64)[None]
-    e = np.asarray(q1, dtype=np.float64)[None] - q0
-    denom = cross2(d, e)
-    rel = q0 - o
-    ok = np.abs(denom) > EPS
-    safe = np.where(ok, denom, 1.0)
-    s = cross2(rel, e) / safe
-    u = cross2(rel, d) / safe
+    ok, s, u = _crossing(o, np.asarray(direction, dtype=np.float64)[:, None], q0, q1)  # d: (R, 1, 2)
     return np.where(ok & (s >= 0.0) & (u >= 0.0) & (u <= 1.0), s, np.inf)
 
 

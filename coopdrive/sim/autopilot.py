@@ -14,11 +14,12 @@ from __future__ import annotations
 import numpy as np
 
 from coopdrive.geometry import waypoints_to_displacements, world_to_frame
-from coopdrive.conventions import PLAN_DT_S, PLAN_STEPS
+from coopdrive.conventions import FRAME_DT_S, PLAN_DT_S, PLAN_STEPS
 from coopdrive.sim.truth import Snapshot
 
 LOOK_AHEAD_M = 50.0  # [m] road users farther along the route are ignored
 RETURN_S = 2.0  # [s] time to come back to the centreline
+SUBSTEPS = int(round(PLAN_DT_S / FRAME_DT_S))  # [1] IDM steps per plan step (one per simulation frame)
 
 
 class RouteFollower:
@@ -46,8 +47,8 @@ class RouteFollower:
             gap, v_lead = hint, 0.0
         s, speed, out_s = s0, v, []
         for _ in range(PLAN_STEPS):
-            for _ in range(5):  # IDM integrated at 0.1 s inside each 0.5 s plan step
-                dt = PLAN_DT_S / 5
+            for _ in range(SUBSTEPS):  # IDM integrated frame by frame inside each plan step
+                dt = PLAN_DT_S / SUBSTEPS
                 free = 1.0 - (speed / max(v0, 0.1)) ** 4
                 inter = 0.0
                 if np.isfinite(gap):
