@@ -6,7 +6,7 @@ Settings live in :mod:`coopdrive.sensors.config`; the RSU's tracker is
 :mod:`coopdrive.tracking`.
 
 - :class:`RsuSensor` -> :class:`Detections` (rsu.py; line of sight in line_of_sight.py)
-- :class:`FrontCamera` + :class:`GroundMap` -> :class:`CameraFrame` (camera.py, ground.py)
+- :class:`FrontCamera` + :class:`GroundMap` -> :class:`CameraFrame` (camera.py, ground.py; the map is :mod:`coopdrive.sim.truth`'s)
 - :class:`Gnss` -> :class:`GnssFix` (gnss.py)
 - detector-quality measurement (AP) in quality.py
 """
@@ -14,8 +14,8 @@ Settings live in :mod:`coopdrive.sensors.config`; the RSU's tracker is
 from coopdrive.sensors.camera import CameraFrame, FrontCamera
 from coopdrive.sensors.config import CameraConfig, GnssConfig, RsuSensorConfig, TrackerConfig
 from coopdrive.sensors.gnss import Gnss, GnssFix
-from coopdrive.sensors.ground import GroundMap
 from coopdrive.sensors.rsu import Detections, RsuSensor
+from coopdrive.sim.truth import GroundMap  # the simulator's output the camera renders
 
 __all__ = ["CameraConfig", "CameraFrame", "Detections", "FrontCamera", "Gnss", "GnssConfig",
            "GnssFix", "GroundMap", "RsuSensor", "RsuSensorConfig", "TrackerConfig"]

@@ -28,8 +28,8 @@ import numpy as np
 
 from coopdrive.geometry import polygon_area, ray_hits, rotate, unit, world_to_frame
 from coopdrive.sensors.config import CameraConfig
-from coopdrive.sensors.ground import GroundLabel, GroundMap, GroundTexture
-from coopdrive.sim.truth import ObjectClass, Occluder, Snapshot
+from coopdrive.sensors.ground import GroundLabel, GroundTexture
+from coopdrive.sim.truth import GroundMap, ObjectClass, Occluder, Snapshot
 
 __all__ = ["CameraFrame", "FrontCamera", "GroundMap", "GroundTexture"]
 

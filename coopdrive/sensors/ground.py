@@ -1,8 +1,8 @@
 """The ground the camera sees: a map description and its top-down label texture.
 
-:class:`GroundMap` is what the simulator hands the camera: road surface polygons,
-lane-line polylines and crosswalk polygons in the world frame (x east, y north, m).
-:class:`GroundTexture` rasterises it once per scenario into a north-up grid of labels
+:class:`~coopdrive.sim.truth.GroundMap` is what the simulator hands the camera: road
+surface polygons, lane-line polylines and crosswalk polygons in the world frame (x east,
+y north, m). :class:`GroundTexture` rasterises it once per scenario into a north-up grid of labels
 (off-road, road, lane marking, crosswalk stripe) with Pillow's polygon and line fills;
 each camera frame then only looks labels up at the ground points of its pixels.
 """
@@ -10,12 +10,11 @@ each camera frame then only looks labels up at the ground points of its pixels.
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass
 
 import numpy as np
 from PIL import Image, ImageDraw
 
-from coopdrive.config import check
+from coopdrive.sim.truth import GroundMap
 
 TEXTURE_MARGIN_M = 2.0  # texture beyond the map's extent [m]: room for line widths; lookups
 # farther out clip onto the off-road border
@@ -28,50 +27,6 @@ class GroundLabel(enum.IntEnum):
     ROAD = 1
     LANE_MARKING = 2
     CROSSWALK = 3
-
-
-def _as_polylines(items: tuple, name: str, min_points: int) -> None:
-    for i, a in enumerate(items):
-        arr = np.asarray(a)
-        check(arr.ndim == 2 and arr.shape[1] == 2 and arr.shape[0] >= min_points
-              and bool(np.isfinite(arr).all()), f"{name}[{i}]", getattr(arr, "shape", arr),
-              f"a finite (P, 2) array with P >= {min_points}")
-
-
-@dataclass(frozen=True)
-class GroundMap:
-    """Painted ground of a scenario, in the world frame; the simulator fills it from its lanes.
-
-    Road polygons are drawn first, then crosswalks, then lane lines on top. A lane's
-    surface is most simply its left boundary followed by its reversed right boundary.
-    """
-
-    road_polygons: tuple[np.ndarray, ...] = ()  # each (V, 2) [m]: drivable surface, V >= 3
-    lane_lines: tuple[np.ndarray, ...] = ()  # each (P, 2) [m]: a painted line's centre polyline, P >= 2
-    lane_line_dashed: tuple[bool, ...] = ()  # per lane line: dashed (True) or solid; () = all solid
-    crosswalks: tuple[np.ndarray, ...] = ()  # each (V, 2) [m]; stripes run across its longest edge
-    lane_line_width_m: float = 0.15  # painted line width [m]
-    dash_length_m: float = 3.0  # painted part of a dashed line [m]
-    dash_gap_m: float = 6.0  # gap between dashes [m]
-    crosswalk_stripe_m: float = 0.5  # width of one zebra stripe and of one gap [m]
-
-    def __post_init__(self) -> None:
-        _as_polylines(self.road_polygons, "road_polygons", 3)
-        _as_polylines(self.lane_lines, "lane_lines", 2)
-        _as_polylines(self.crosswalks, "crosswalks", 3)
-        check(len(self.lane_line_dashed) in (0, len(self.lane_lines)), "lane_line_dashed",
-              len(self.lane_line_dashed), f"0 or {len(self.lane_lines)} flags (one per lane line)")
-        for name in ("lane_line_width_m", "dash_length_m", "dash_gap_m", "crosswalk_stripe_m"):
-            check(getattr(self, name) > 0, name, getattr(self, name), "> 0 [m]")
-
-    def bounds(self) -> tuple[float, float, float, float] | None:
-        """(x_min, y_min, x_max, y_max) of everything drawn [m], or None if the map is empty."""
-        pts = [np.asarray(a, dtype=np.float64) for a in self.road_polygons + self.lane_lines + self.crosswalks]
-        if not pts:
-            return None
-        allp = np.concatenate(pts)
-        return (float(allp[:, 0].min()), float(allp[:, 1].min()),
-                float(allp[:, 0].max()), float(allp[:, 1].max()))
 
 
 def _dashes(line: np.ndarray, on: float, off: float) -> list[np.ndarray]:

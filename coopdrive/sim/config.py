@@ -15,8 +15,8 @@ from typing import Literal
 
 from coopdrive.config import check
 from coopdrive.conventions import DEFAULT_GEO_ORIGIN_ALT_M, DEFAULT_GEO_ORIGIN_DEG
-# the clock's names, still read from here by eval.py and expert_world.py (their home is conventions)
-from coopdrive.conventions import FRAME_DT_S, FRAMES_PER_STEP, STEP_DT_S  # noqa: F401
+# still read from here by eval.py and expert_world.py; its home is conventions
+from coopdrive.conventions import STEP_DT_S  # noqa: F401
 
 NetworkKind = Literal["intersection", "midblock", "highway", "merge", "roundabout"]
 OccluderKind = Literal["building", "parked_truck", "parked_car", "wall", "hedge"]

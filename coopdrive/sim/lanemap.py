@@ -4,7 +4,7 @@ from the layout's highway-env road network and converted to the world frame.
 :class:`LaneMap` lists every lane as a J2735 MAP describes one: an id, a centreline
 (nodes in the direction of travel), a width, the ingress/egress approach it belongs to,
 and its connections with the maneuver each one makes. Crosswalks are lanes of their
-own kind. :func:`ground_map` fills the camera's :class:`~coopdrive.sensors.ground.GroundMap`
+own kind. :func:`ground_map` fills the camera's :class:`~coopdrive.sim.truth.GroundMap`
 (road surfaces, painted lines, crosswalks).
 """
 
@@ -16,11 +16,11 @@ from typing import Literal
 import numpy as np
 from highway_env.road.lane import LineType, StraightLane
 
-from coopdrive.sensors.ground import GroundMap
 from coopdrive.geometry import wrap_angle
 from coopdrive.sim.frames import hw_to_world_heading, hw_to_world_xy
 from coopdrive.sim.roads import CROSSWALK_WIDTH_M, RoadLayout
 from coopdrive.sim.routes import NavCommand, command_for
+from coopdrive.sim.truth import GroundMap
 
 LaneIndex = tuple[str, str, int]
 

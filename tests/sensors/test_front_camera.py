@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from coopdrive.config import ConfigError
-from coopdrive.sensors.camera import CameraFrame, FrontCamera, GroundMap
+from coopdrive.sensors.camera import CameraFrame, FrontCamera
+from coopdrive.sim.truth import GroundMap
 from coopdrive.sensors.config import CameraConfig
 from coopdrive.sensors.ground import GroundLabel, GroundTexture
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from coopdrive.sensors.ground import GroundMap
+from coopdrive.sim.truth import GroundMap
 from coopdrive.sim.config import EgoConfig
 from coopdrive.sim.render import Overlays
 from coopdrive.sim.routes import NavCommand
