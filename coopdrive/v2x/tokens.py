@@ -35,6 +35,7 @@ from typing import Iterable, NamedTuple
 
 import numpy as np
 
+from coopdrive.geometry import rotate, world_to_frame
 from coopdrive.v2x.config import TokenConfig
 from coopdrive.v2x.geodesy import GeoOrigin, Pose
 from coopdrive.v2x.messages import ObjectClass, Sdsm
@@ -96,7 +97,7 @@ def object_tokens(messages: Iterable[Sdsm], ego: Pose, origin: GeoOrigin, now_s:
     time of simulation time 0 (``coopdrive.v2x.writer.sim_epoch(sdsm_config)``).
     """
     rows: dict[tuple[bytes, int], tuple[float, np.ndarray]] = {}
-    cos_e, sin_e = math.cos(ego.heading_rad), math.sin(ego.heading_rad)
+    ego_xy = (ego.x_m, ego.y_m)
     for msg in messages:
         if not msg.objects:
             continue
@@ -108,22 +109,22 @@ def object_tokens(messages: Iterable[Sdsm], ego: Pose, origin: GeoOrigin, now_s:
         up = np.array([0.0 if o.up_m is None else o.up_m for o in objs])
         wx, wy, wz = (np.atleast_1d(a) for a in ref.enu_to_enu(origin, east, north, up))
         stamp = message_time_s(msg, epoch)
+        measured = np.array([now_s if stamp is None else stamp + o.time_offset_s for o in objs])  # (K,) [s]
+        age = now_s - measured  # (K,) [s]
+        velocity = np.array([o.velocity_en for o in objs], dtype=np.float64).reshape(-1, 2)  # (K, 2) east, north
+        world = np.stack([wx, wy], axis=-1)  # (K, 2)
+        if config.extrapolate:
+            world = world + velocity * age[:, None]
+        local = world_to_frame(world, ego_xy, ego.heading_rad)  # (K, 2) x forward, y left
+        local_v = rotate(velocity, -ego.heading_rad)  # (K, 2) ground velocity in the ego frame
         for i, o in enumerate(objs):
-            measured = now_s if stamp is None else stamp + o.time_offset_s
-            age = now_s - measured
-            if age > config.max_age_s:
+            if age[i] > config.max_age_s:
                 continue
-            vx, vy = o.velocity_en
-            px, py = float(wx[i]), float(wy[i])
-            if config.extrapolate:
-                px, py = px + vx * age, py + vy * age
-            dx, dy = px - ego.x_m, py - ego.y_m
-            x = cos_e * dx + sin_e * dy
-            y = -sin_e * dx + cos_e * dy
+            x, y = float(local[i, 0]), float(local[i, 1])
             if math.hypot(x, y) > config.max_range_m:
                 continue
             key = (h.source_id, o.object_id)
-            if key in rows and rows[key][0] >= measured:
+            if key in rows and rows[key][0] >= measured[i]:
                 continue
             length, width, height = CLASS_DEFAULT_SIZE[o.object_class]
             length = o.length_m if o.length_m else length
@@ -132,10 +133,10 @@ def object_tokens(messages: Iterable[Sdsm], ego: Pose, origin: GeoOrigin, now_s:
             rel = 0.0 if o.heading_rad is None else o.heading_rad - ego.heading_rad
             token = np.zeros(TOKEN_DIM, dtype=np.float64)
             token[:TokenFeature.IS_VEHICLE] = (x, y, float(wz[i]) - ego.z_m, length, width, height, math.sin(rel),
-                          math.cos(rel), cos_e * vx + sin_e * vy, -sin_e * vx + cos_e * vy)
+                                               math.cos(rel), local_v[i, 0], local_v[i, 1])
             if o.object_class in _ONE_HOT:
                 token[_ONE_HOT[o.object_class]] = 1.0
-            rows[key] = (measured, token)
+            rows[key] = (float(measured[i]), token)
     ordered = sorted(rows.items(), key=lambda kv: (math.hypot(kv[1][1][TokenFeature.X], kv[1][1][TokenFeature.Y]), kv[0]))
     ordered = ordered[: config.max_tokens]
     tokens = np.zeros((config.max_tokens, TOKEN_DIM), dtype=np.float32)  # (M, 13)
