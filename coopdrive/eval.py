@@ -34,7 +34,7 @@ from coopdrive.environment.parallel import CoopDriveEnv
 from coopdrive.metrics.outcome import FLAGS, EgoOutcome
 from coopdrive.metrics.rewards import TTC_HORIZON_S
 from coopdrive.policies.team import PolicyTeam
-from coopdrive.sim.config import STEP_DT_S
+from coopdrive.conventions import STEP_DT_S
 from coopdrive.sim.ego import ARRIVED_MARGIN_M
 
 CONFIDENCE = 0.95  # [1] level of every interval

@@ -20,13 +20,12 @@ from typing import Sequence
 
 import numpy as np
 
+from coopdrive.conventions import PLAN_STEPS, STEP_DT_S
 from coopdrive.environment.seeds import world_seed
 from coopdrive.eval import CONVENTIONS, RATES, summarize
 from coopdrive.metrics.outcome import EgoOutcome, ego_done, judge_crash
 from coopdrive.policies.expert import Expert
-from coopdrive.policies.idm import PLAN_STEPS
 from coopdrive.scenario import load_scenario
-from coopdrive.sim.config import STEP_DT_S
 from coopdrive.sim.world import World
 
 MEANS = ("route_completion", "progress_m", "time_s")  # the means the bare world gives

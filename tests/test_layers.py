@@ -28,7 +28,7 @@ CONFIG = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["importlin
 
 # Lowest first; modules in parentheses may be absent.
 LAYERS_LOWEST_FIRST = [
-    {"coopdrive.geometry", "coopdrive.config", "coopdrive.layout", "coopdrive.version", "(coopdrive.conventions)"},
+    {"coopdrive.geometry", "coopdrive.config", "coopdrive.layout", "coopdrive.version", "coopdrive.conventions"},
     {"coopdrive.sim"},
     {"coopdrive.sensors"},
     {"coopdrive.tracking"},

@@ -21,7 +21,7 @@ from coopdrive.config import ConfigError, jsonable, preset_names
 from coopdrive.data import schema as S
 from coopdrive.data.emit import merge_tracks
 from coopdrive.data.sources import EpisodeSpec, ResolvedSource, register_source
-from coopdrive.environment.context import ROUTE_AHEAD_SPACING_M
+from coopdrive.conventions import ROUTE_SPACING_M
 from coopdrive.environment.parallel import CoopDriveEnv
 from coopdrive.policies import load_agent_spec
 from coopdrive.policies.team import PolicyTeam
@@ -63,7 +63,7 @@ class EnvEpisodeSource:
         snap, row = env.snapshot, env.snapshot.ego_rows[i]
         ob = env.onboard[name]
         route = env.world.route(i)
-        s = np.clip(env.progress[name] + ROUTE_AHEAD_SPACING_M * np.arange(S.ROUTE_POINTS), 0.0, route.length)
+        s = np.clip(env.progress[name] + ROUTE_SPACING_M * np.arange(S.ROUTE_AHEAD_POINTS), 0.0, route.length)
         out = {
             "scenario": spec.scenario, "seed": spec.seed, "episode": spec.episode, "step": step, "agent": name,
             "time_s": float(snap.time_s), "camera": obs["camera"], "nav": int(obs["nav"]),

@@ -18,11 +18,12 @@ from typing import Any, Iterator
 
 import numpy as np
 
+from coopdrive.conventions import STEP_DT_S
 from coopdrive.data import schema as S
 from coopdrive.data.sources import EpisodeSpec
+from coopdrive.geometry import world_to_frame, wrap_angle
 from coopdrive.v2x.send_path import ReplayContext, RsuSite, V2xPath
 
-STEP_S = 0.5  # [s] policy step
 SIZES = {0: (4.5, 1.8, 1.5), 1: (0.5, 0.5, 1.7), 2: (1.8, 0.6, 1.7)}  # class -> (l, w, h) [m]
 COLOURS = np.array([[200, 40, 40], [240, 200, 60], [60, 160, 220]], dtype=np.float64)  # per class
 FOCAL_PX = 80.6  # [px] 192-px wide image, 100 deg horizontal field of view
@@ -75,7 +76,7 @@ class SyntheticSource:
         for step in range(self.steps):
             if step == 3 and spec.episode == self.fail_episode:
                 raise RuntimeError(f"synthetic failure in episode {spec.episode}")
-            t = step * STEP_S
+            t = step * STEP_DT_S
             _spend(self.step_delay_s, self.step_cost_s)
             truth = world.truth()
             tracks = world.rsu_tracks(rng, t) if self.v2x else None
@@ -144,9 +145,9 @@ class _World:
                 "width": self.size[:, 1].copy(), "speed": self.speed.copy()}
 
     def advance(self) -> None:
-        mid = self.heading + 0.5 * self.yaw_rate * STEP_S
-        self.pos = self.pos + STEP_S * self.speed[:, None] * np.stack([np.cos(mid), np.sin(mid)], -1)
-        self.heading = (self.heading + self.yaw_rate * STEP_S + np.pi) % (2 * np.pi) - np.pi
+        mid = self.heading + 0.5 * self.yaw_rate * STEP_DT_S
+        self.pos = self.pos + STEP_DT_S * self.speed[:, None] * np.stack([np.cos(mid), np.sin(mid)], -1)
+        self.heading = wrap_angle(self.heading + self.yaw_rate * STEP_DT_S)
 
     def nav(self, i: int) -> int:
         r = self.yaw_rate[i]
@@ -154,7 +155,7 @@ class _World:
 
     def route(self, i: int) -> np.ndarray:
         """(40, 2) world points 2 m apart along the ego's arc ahead."""
-        s = 2.0 * np.arange(1, S.ROUTE_POINTS + 1)
+        s = 2.0 * np.arange(1, S.ROUTE_AHEAD_POINTS + 1)
         h = self.heading[i] + self.yaw_rate[i] / max(self.speed[i], 0.1) * s
         step = 2.0 * np.stack([np.cos(h), np.sin(h)], -1)
         return (self.pos[i] + np.cumsum(step, axis=0)).astype(np.float32)
@@ -186,9 +187,7 @@ class _World:
         img = np.empty((3, h, w), dtype=np.uint8)
         img[:, :horizon] = np.array([135, 170, 210], np.uint8)[:, None, None]
         img[:, horizon:] = np.array([90, 90, 90], np.uint8)[:, None, None]
-        c, s = math.cos(self.heading[i]), math.sin(self.heading[i])
-        d = self.pos - self.pos[i]
-        fwd, left = c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]
+        fwd, left = world_to_frame(self.pos, self.pos[i], float(self.heading[i])).T
         focal = FOCAL_PX * w / 192.0
         for j in np.argsort(-fwd):
             if j == i or fwd[j] < 1.0:
@@ -213,9 +212,7 @@ def _lanes_in_ego_frame(pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         lanes.append(np.stack([u, np.full_like(u, off)], -1))
         lanes.append(np.stack([np.full_like(u, off), u], -1))
     world = np.stack(lanes)  # (8, Np, 2)
-    c, s = math.cos(pose[2]), math.sin(pose[2])
-    d = world - pose[:2]
-    ego = np.stack([c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1]], -1)
+    ego = world_to_frame(world, pose[:2], float(pose[2]))
     out = np.zeros((S.MAP_LANES, S.MAP_POINTS, 2), np.float32)
     out[: len(lanes)] = ego
     mask = np.zeros(S.MAP_LANES, bool)

@@ -19,8 +19,6 @@ from typing import Any
 
 import numpy as np
 
-ROUTE_AHEAD_POINTS = 40  # [1] route points in the context
-ROUTE_AHEAD_SPACING_M = 2.5  # [m] between them (100 m ahead)
 
 
 @dataclass(frozen=True)

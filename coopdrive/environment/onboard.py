@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from coopdrive.layout import MAP_LANES, MAP_POINTS
+from coopdrive.conventions import MAP_LANES, MAP_POINTS
 from coopdrive.sensors.camera import FrontCamera
 from coopdrive.sensors.config import GnssConfig
 from coopdrive.sensors.gnss import Gnss, GnssFix

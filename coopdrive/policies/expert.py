@@ -23,14 +23,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from coopdrive.geometry import rotate, wrap_angle
-from coopdrive.policies.idm import Decision, IdmParams, Obstacles, plan_along_path
+from coopdrive.conventions import ROUTE_AHEAD_POINTS, ROUTE_SPACING_M
+from coopdrive.geometry import world_to_frame, wrap_angle
+from coopdrive.policies.idm import Decision, IdmParams, plan_along_path
+from coopdrive.policies.prediction import Obstacles
 from coopdrive.policies.registry import register
 from coopdrive.sim.truth import ObjectClass, Snapshot
 from coopdrive.sim.vrus import Phase
 
-ROUTE_POINTS = 40  # [1] route points ahead handed to the planner
-ROUTE_SPACING_M = 2.5  # [m] between them (100 m ahead, as EgoContext.route)
 POSE_FADE_M = 15.0  # [m] of travel over which a predicted vehicle's pose offset from its route fades out
 
 
@@ -67,8 +67,8 @@ class Expert:
         xy, heading = snap.position[row], float(snap.heading[row])
         route = world.route(i)
         s0, _ = route.project(xy)
-        pts, _ = route.pose_at(np.clip(s0 + ROUTE_SPACING_M * np.arange(ROUTE_POINTS), 0.0, route.length))
-        ego_route = rotate(pts - xy, -heading)
+        pts, _ = route.pose_at(np.clip(s0 + ROUTE_SPACING_M * np.arange(ROUTE_AHEAD_POINTS), 0.0, route.length))
+        ego_route = world_to_frame(pts, xy, heading)
         obstacles = self.predict(world, snap, row, xy, heading)
         ego = world.egos[i]
         junctions = np.array([(m.s_start, m.s_end) for m in route.maneuvers]).reshape(-1, 2) - s0
@@ -119,9 +119,9 @@ class Expert:
             self._along_routes(world, snap, others, times, future, future_h)
             self._along_walkways(world, snap, others, times, future, future_h)
         return Obstacles(
-            position=rotate(pos - xy, -heading), heading=wrap_angle(head - heading),
+            position=world_to_frame(pos, xy, heading), heading=wrap_angle(head - heading),
             length=snap.length[others].astype(np.float64), width=snap.width[others].astype(np.float64),
-            future=rotate(future - xy, -heading), future_heading=wrap_angle(future_h - heading),
+            future=world_to_frame(future, xy, heading), future_heading=wrap_angle(future_h - heading),
             vulnerable=snap.classes[others] != ObjectClass.VEHICLE,
         )
 
@@ -140,7 +140,7 @@ class Expert:
             s_now = float(v.route_progress)
             v0 = max(float(v.speed), 0.0)
             gap = float(getattr(v, "stop_gap", np.inf))
-            traffic = not hasattr(v, "tracker")
+            traffic = not hasattr(v, "follower")  # egos carry a plan follower; traffic drives by its rules
             if traffic and not np.isfinite(gap) and v0 < v.target_speed:
                 # nothing holds it: IDM takes it up to its desired speed (one waiting at a
                 # junction that its rules have just released is about to move off)
@@ -180,25 +180,12 @@ class Expert:
         s_fut = np.where(waiting[:, None], vr.s[:, None] + walking_speed[:, None] * np.maximum(times[None] - start, 0.0),
                          s_fut)
         s_fut = np.minimum(s_fut, vr.s_end[:, None])
-        xy, h = _template_pose(vr, s_fut)
+        xy, h = vr.pose_at(s_fut)
         index = {int(r): k for k, r in enumerate(others)}
         for j in range(n):
             k = index.get(first + j)
             if k is not None and vr.phase[j] != Phase.STRUCK:  # struck VRUs stand where they are
                 future[k], future_h[k] = xy[j], h[j]
-
-
-def _template_pose(vr, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Positions (N, T, 2) and headings (N, T) of each VRU's template at arc lengths (N, T)."""
-    pts = vr.tpl_points[vr.tpl]  # (N, M, 2)
-    m = pts.shape[1]
-    u = np.clip(s / vr.tpl_len[vr.tpl][:, None], 0.0, 1.0) * (m - 1)  # (N, T)
-    k = np.minimum(u.astype(np.int64), m - 2)
-    f = (u - k)[..., None]
-    rows = np.arange(len(k))[:, None]
-    a, b = pts[rows, k], pts[rows, k + 1]  # (N, T, 2)
-    d = b - a
-    return a + f * d, np.arctan2(d[..., 1], d[..., 0])
 
 
 class EnvExpert:

@@ -8,12 +8,12 @@ planner quality.
 
 How a plan is made (every 0.5 s, in the ego frame, x forward, y left):
 
-1. the path is the route centreline ahead (:class:`Path`); the ego drives along it and
+1. the path is the route centreline ahead (a :class:`~coopdrive.geometry.Polyline`); the ego drives along it and
    returns to it from a lateral offset within ``RETURN_S`` (and no less than
    ``RETURN_MIN_M`` of travel: creeping, a 2 s return would be a sideways lurch);
 2. conflict zones: for every road user, the first place along the path where the
-   ego's (enlarged) box would meet that user's predicted boxes at any time of the
-   horizon gives a stop line in front of it;
+   ego's (enlarged) box would meet that user's predicted boxes (:mod:`.prediction`, made
+   by the caller) at any time of the horizon gives a stop line in front of it;
 3. proposals, as in NAVSIM's PDM-Closed: IDM speed profiles toward a few target speeds
    behind the leader in the ego's corridor, one IDM stop in front of each conflict
    zone, and an emergency stop; an optional rule hint (a standing obstacle, e.g. the
@@ -32,10 +32,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from coopdrive.config import check
-from coopdrive.geometry import box_corners, curve_speeds, paired_boxes_overlap
+from coopdrive.conventions import PLAN_DT_S, PLAN_STEPS, STANDING_MPS, STOP_JAM_M
+from coopdrive.geometry import Polyline, box_corners, curve_speeds, paired_boxes_overlap, wrap_angle
+from coopdrive.policies.prediction import Obstacles
 
-PLAN_STEPS = 6  # [1] waypoints per plan
-PLAN_DT_S = 0.5  # [s] between waypoints
 CHECK_DT_S = 0.25  # [s] resolution of the predictions and of the time-space check
 IDM_DT_S = 0.05  # [s] integration step of the IDM rollouts
 RETURN_S = 2.0  # [s] time to come back to the centreline from a lateral offset
@@ -43,12 +43,10 @@ RETURN_MIN_M = 8.0  # [m] but over at least this much travel
 LEADER_RANGE_M = 60.0  # [m] road users farther along the path are not leaders
 ZONE_SEARCH_M = 60.0  # [m] conflict zones are searched this far along the path
 ZONE_STEP_M = 1.0  # [m] spacing of the path samples of that search
-STOP_JAM_M = 1.0  # [m] IDM jam distance in front of a stop line (front bumper to line)
 FOLLOWER_DEG = 60.0  # [deg] users behind the ego heading within this of its heading follow it
 LEADER_COS = float(np.cos(np.deg2rad(60.0)))  # users ahead heading within 60 deg of the path lead it
 MAX_ZONES = 4  # [1] stop proposals for the nearest conflict zones only
 CLEARING_MPS = 3.0  # [m/s] a rollout ending slower than this on a keep-clear interval blocks it
-QUEUE_MPS = 3.0  # [m/s] a leader slower than this may stop where it is (sim.traffic.QUEUE_MPS)
 MOVED_M = 0.3  # [m] a rollout this far from where the ego stands has moved (its conflicts are its own)
 BEND_GRID_M = 0.5  # [m] spacing of the bend speed table along the path
 BESIDE_CLEARANCE_M = 0.3  # [m] room kept to a walker waiting beside the ego (sim.vrus.VEHICLE_CLEARANCE_M)
@@ -91,92 +89,7 @@ class IdmParams:
         return CHECK_DT_S * np.arange(1, int(round(self.horizon_s / CHECK_DT_S)) + 1)
 
 
-@dataclass(frozen=True)
-class Obstacles:
-    """Other road users in the ego frame now (K rows) and their predicted boxes."""
-
-    position: np.ndarray  # (K, 2) [m] box centres now
-    heading: np.ndarray  # (K,) [rad] relative to the ego's heading
-    length: np.ndarray  # (K,) [m]
-    width: np.ndarray  # (K,) [m]
-    future: np.ndarray  # (K, T, 2) [m] predicted centres at IdmParams.times
-    future_heading: np.ndarray  # (K, T) [rad] predicted headings
-    vulnerable: np.ndarray | None = None  # (K,) bool pedestrians and cyclists (None: by size)
-
-    def __post_init__(self) -> None:
-        if self.vulnerable is None:  # no class known: small footprints are people
-            object.__setattr__(self, "vulnerable", (np.asarray(self.length) < 2.5) & (np.asarray(self.width) < 1.2))
-
-    def __len__(self) -> int:
-        return int(self.position.shape[0])
-
-    @staticmethod
-    def empty(steps: int) -> "Obstacles":
-        z = np.zeros(0)
-        return Obstacles(np.zeros((0, 2)), z, z, z, np.zeros((0, steps, 2)), np.zeros((0, steps)), np.zeros(0, bool))
-
-    def concat(self, other: "Obstacles") -> "Obstacles":
-        fields = ("position", "heading", "length", "width", "future", "future_heading", "vulnerable")
-        return Obstacles(*(np.concatenate([getattr(self, f), getattr(other, f)]) for f in fields))
-
-    def select(self, keep: np.ndarray) -> "Obstacles":
-        return Obstacles(self.position[keep], self.heading[keep], self.length[keep], self.width[keep],
-                         self.future[keep], self.future_heading[keep], self.vulnerable[keep])
-
-
-def constant_velocity(position: np.ndarray, velocity: np.ndarray, heading: np.ndarray, length: np.ndarray,
-                      width: np.ndarray, times: np.ndarray, vulnerable: np.ndarray | None = None) -> Obstacles:
-    """Obstacles predicted at constant velocity (what an ego without intent knowledge can do)."""
-    position = np.asarray(position, dtype=np.float64).reshape(-1, 2)
-    velocity = np.asarray(velocity, dtype=np.float64).reshape(-1, 2)
-    heading = np.asarray(heading, dtype=np.float64).reshape(-1)
-    future = position[:, None] + velocity[:, None] * times[None, :, None]  # (K, T, 2)
-    return Obstacles(position, heading, np.asarray(length, float).reshape(-1), np.asarray(width, float).reshape(-1),
-                     future, np.repeat(heading[:, None], len(times), axis=1),
-                     None if vulnerable is None else np.asarray(vulnerable, dtype=bool).reshape(-1))
-
-
-class Path:
-    """The route centreline ahead as a polyline in the ego frame, extended straight
-    past its last point (the episode ends a little before the route does)."""
-
-    def __init__(self, points: np.ndarray):
-        p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-        keep = np.concatenate([[True], np.hypot(*np.diff(p, axis=0).T) > 1e-6])
-        p = p[keep]
-        if len(p) < 2:  # a route with nothing left: straight ahead
-            p = np.array([p[0], p[0] + [1.0, 0.0]])
-        self.points = p
-        self.s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))])  # (P,) [m]
-        d = np.diff(p, axis=0)
-        self.seg_heading = np.arctan2(d[:, 1], d[:, 0])  # (P-1,) [rad]
-
-    def pose_at(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Positions (..., 2) [m] and headings (...) [rad] at arc lengths ``s`` [m]."""
-        s = np.asarray(s, dtype=np.float64)
-        k = np.clip(np.searchsorted(self.s, s, side="right") - 1, 0, len(self.seg_heading) - 1)
-        h = self.seg_heading[k]
-        along = s - self.s[k]
-        xy = self.points[k] + along[..., None] * np.stack([np.cos(h), np.sin(h)], axis=-1)
-        return xy, h
-
-    def project(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Arc length (K,) [m] and left-positive lateral offset (K,) [m] of points (K, 2)."""
-        xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
-        a, b = self.points[:-1], self.points[1:]  # (S, 2)
-        ab = b - a
-        L2 = np.maximum((ab ** 2).sum(-1), 1e-12)
-        u = np.clip(((xy[:, None] - a[None]) * ab[None]).sum(-1) / L2[None], 0.0, 1.0)  # (K, S)
-        foot = a[None] + u[..., None] * ab[None]
-        d = np.hypot(*(xy[:, None] - foot).transpose(2, 0, 1))
-        j = np.argmin(d, axis=1)
-        rows = np.arange(len(xy))
-        s = self.s[j] + u[rows, j] * np.sqrt(L2[j])
-        cross = ab[j, 0] * (xy[:, 1] - a[j, 1]) - ab[j, 1] * (xy[:, 0] - a[j, 0])
-        return s, np.sign(cross) * d[rows, j]
-
-
-def _ego_boxes(path: Path, s: np.ndarray, length: float, width: float, p: IdmParams,
+def _ego_boxes(path: Polyline, s: np.ndarray, length: float, width: float, p: IdmParams,
                bare: bool = False) -> np.ndarray:
     """(..., 4, 2) the ego's enlarged boxes (``bare``: its own size) with its centre at
     path arc lengths ``s``."""
@@ -203,7 +116,7 @@ def _obstacle_boxes(ob: Obstacles, p: IdmParams, vru_pad_m: float | None = None)
     return corners.reshape(k, t, 4, 2)
 
 
-def _beside(path: Path, ob: Obstacles, boxes: np.ndarray, length: float, width: float, p: IdmParams) -> np.ndarray:
+def _beside(path: Polyline, ob: Obstacles, boxes: np.ndarray, length: float, width: float, p: IdmParams) -> np.ndarray:
     """(K,) bool: pedestrians and cyclists already inside the ego's safety envelope (its
     margins plus their pad) where it stands. They wait beside it (the world's people do
     not step into a vehicle's box): checked with the margins, every move, standing still
@@ -218,12 +131,12 @@ def _beside(path: Path, ob: Obstacles, boxes: np.ndarray, length: float, width: 
 def _relevant(ob: Obstacles, length: float, width: float) -> np.ndarray:
     """(K,) bool: users that are not followers (behind the ego, heading its way)."""
     behind = ob.position[:, 0] < -0.5 * length
-    same_way = np.abs(np.angle(np.exp(1j * ob.heading))) < np.deg2rad(FOLLOWER_DEG)
+    same_way = np.abs(wrap_angle(ob.heading)) < np.deg2rad(FOLLOWER_DEG)
     beside = np.abs(ob.position[:, 1]) < width + 1.5
     return ~(behind & same_way & beside) | ob.vulnerable
 
 
-def _leader(path: Path, ob: Obstacles, length: float, p: IdmParams) -> tuple[float, float]:
+def _leader(path: Polyline, ob: Obstacles, length: float, p: IdmParams) -> tuple[float, float]:
     """Bumper-to-bumper gap [m] and along-path speed [m/s] of the nearest road user in the
     corridor ahead; (inf, 0) if none."""
     if not len(ob):
@@ -245,7 +158,7 @@ def _leader(path: Path, ob: Obstacles, length: float, p: IdmParams) -> tuple[flo
     return float(max(gap[k], 0.0)), v_along
 
 
-def _conflict_zones(path: Path, boxes: np.ndarray, length: float, width: float, p: IdmParams) -> np.ndarray:
+def _conflict_zones(path: Polyline, boxes: np.ndarray, length: float, width: float, p: IdmParams) -> np.ndarray:
     """(K,) path arc length [m] of the ego centre's first sample whose box meets each
     user's predicted boxes at some time (inf: never within ZONE_SEARCH_M)."""
     k = boxes.shape[0]
@@ -266,7 +179,7 @@ def _conflict_zones(path: Path, boxes: np.ndarray, length: float, width: float, 
     return out
 
 
-def _bend_table(path: Path, p: IdmParams) -> list[float]:
+def _bend_table(path: Polyline, p: IdmParams) -> list[float]:
     """[m/s] the bend speed limit every BEND_GRID_M along the path from the ego (inf on
     straights): the rollouts' target speed never exceeds it."""
     pts, _ = path.pose_at(np.arange(0.0, path.s[-1] + BEND_GRID_M, BEND_GRID_M))
@@ -328,10 +241,10 @@ def plan_along_path(route: np.ndarray, speed_mps: float, speed_limit_mps: float,
     close for that, it stays: stopping short of a conflict comes first)."""
     p = params
     times = p.times
-    path = Path(route)
+    path = Polyline(route)
     s0, _ = path.project(np.zeros((1, 2)))
     s0 = float(max(s0[0], 0.0))
-    path_here = Path(np.vstack([path.pose_at(np.array([s0]))[0], path.points[path.s > s0 + 1e-6]]))
+    path_here = Polyline(np.vstack([path.pose_at(np.array([s0]))[0], path.points[path.s > s0 + 1e-6]]))
     ob = obstacles.select(_relevant(obstacles, length_m, width_m))
     boxes = _obstacle_boxes(ob, p)  # (K, T, 4, 2)
     beside = _beside(path_here, ob, boxes, length_m, width_m, p)
@@ -344,7 +257,7 @@ def plan_along_path(route: np.ndarray, speed_mps: float, speed_limit_mps: float,
     bends = _bend_table(path_here, p)
     if np.isfinite(stop_gap_m):  # a rule stop point on a crosswalk: stop before the crosswalk instead
         stop_gap_m = _clear_of(stop_gap_m - STOP_JAM_M, keep_clear, length_m, speed_mps, p) + STOP_JAM_M
-    if keep_clear is not None and np.isfinite(gap) and v_lead < QUEUE_MPS:
+    if keep_clear is not None and np.isfinite(gap) and v_lead < STANDING_MPS:
         # behind a slow leader, do not queue onto a crosswalk or into the junction that
         # its tail leaves no room to leave: wait before it (the traffic's rule too)
         rest = gap - p.jam_m  # [m] how much farther it would roll behind the leader
@@ -416,7 +329,7 @@ def _clear_of(line: float, keep_clear: np.ndarray | None, length: float, speed: 
     return line
 
 
-def _first_conflict(path: Path, s: np.ndarray, boxes: np.ndarray, length: float, width: float, p: IdmParams,
+def _first_conflict(path: Polyline, s: np.ndarray, boxes: np.ndarray, length: float, width: float, p: IdmParams,
                     ob_vulnerable: np.ndarray | None = None, beside: np.ndarray | None = None) -> float:
     """[s] first check instant at which the ego's rollout box meets a predicted box within
     ``time_buffer_s`` of it (a late or early arrival is still a conflict); inf: none.

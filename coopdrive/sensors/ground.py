@@ -10,7 +10,6 @@ each camera frame then only looks labels up at the ground points of its pixels.
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass
 
 import numpy as np
 from PIL import Image, ImageDraw

@@ -16,7 +16,8 @@ from typing import Literal
 import numpy as np
 from highway_env.road.lane import LineType, StraightLane
 
-from coopdrive.sim.frames import hw_to_world_heading, hw_to_world_xy, wrap_angle
+from coopdrive.geometry import wrap_angle
+from coopdrive.sim.frames import hw_to_world_heading, hw_to_world_xy
 from coopdrive.sim.roads import CROSSWALK_WIDTH_M, RoadLayout
 from coopdrive.sim.routes import NavCommand, command_for
 from coopdrive.sim.truth import GroundMap

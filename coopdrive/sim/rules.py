@@ -29,19 +29,17 @@ from __future__ import annotations
 
 import numpy as np
 
-from coopdrive.sim.shapes import box_corners, boxes_overlap
+from coopdrive.conventions import STANDING_MPS
+from coopdrive.geometry import box_corners, paired_boxes_overlap
 
 HORIZON_S = 3.0  # [s] prediction horizon (highway-env: 3 s)
 PRED_STEP_S = 0.25  # [s] (highway-env: 0.25 s)
 CREEP_MPS = 3.0  # [m/s] speed assumed for slower vehicles' predictions
-STOPPED_MPS = 3.0  # [m/s] a vehicle slower than this may stand still the next moment: it counts as standing in
-# the way (brake lights; the check runs every 0.5 s, in which a 3 m/s vehicle can stop)
 LENGTH_FACTOR, WIDTH_FACTOR = 1.5, 0.9  # highway-env's enlarged boxes for conflict tests
 YIELD_MARGIN_M = 3.0  # [m] stop this far before the first conflicting position
 TIME_GAP_S = 1.0  # [s] paths crossing less than this apart in time conflict
 MAX_YIELD_DECEL = 5.0  # [m/s^2] a vehicle that would need harder braking to yield is committed
 CROSSWALK_MARGIN_M = 1.0  # [m] stop line before a crosswalk's edge
-STOP_JAM_M = 1.0  # [m] how far before its stop point a braking vehicle comes to rest (traffic.STOP_JAM_M)
 COMFORT_DECEL = 4.0  # [m/s^2] the most a driver brakes for someone about to step out
 
 TIMES = np.arange(0.0, HORIZON_S, PRED_STEP_S)  # (T,) [s], t = 0 included
@@ -130,13 +128,13 @@ def right_of_way(routes, progress: np.ndarray, speed: np.ndarray, position: np.n
                       np.repeat(width * WIDTH_FACTOR, t)).reshape(n, t, 4, 2)
     pk, ti, tj = np.nonzero(cand)
     ii, jj = pi_[pk], pj_[pk]
-    hit = boxes_overlap(big[ii, ti], big[jj, tj])
+    hit = paired_boxes_overlap(big[ii, ti], big[jj, tj])
     ii, jj, ti, tj = ii[hit], jj[hit], ti[hit], tj[hit]
     first = np.full((n, n), t, dtype=np.int64)  # first[i, j]: i's first step meeting j's path
     np.minimum.at(first, (ii, jj), ti)
     np.minimum.at(first, (jj, ii), tj)
     now = box_corners(position, heading, length, width)  # (N, 4, 2) boxes as they stand
-    stopped = speed < STOPPED_MPS
+    stopped = speed < STANDING_MPS
     pi_, pj_ = np.nonzero(np.triu(first < t, 1))  # conflicting pairs
     if not len(pi_):
         return stop, hard, frozenset()
@@ -148,7 +146,7 @@ def right_of_way(routes, progress: np.ndarray, speed: np.ndarray, position: np.n
     # a stop point behind the bumper cannot be kept without parking in the conflict
     can_stop = (gap > -PAST_STOP_M) & (speed[a] ** 2 <= 2 * MAX_YIELD_DECEL * np.maximum(gap, 0.0) + 1e-9)  # (2P,)
     # does b stand in a's way: b stopped and a's predicted path meets b's box as it stands
-    blocks = stopped[b] & boxes_overlap(big[a].reshape(-1, 4, 2), np.repeat(now[b], t, axis=0)).reshape(-1, t).any(1)
+    blocks = stopped[b] & paired_boxes_overlap(big[a].reshape(-1, 4, 2), np.repeat(now[b], t, axis=0)).reshape(-1, t).any(1)
     s_block = np.full(len(a), np.inf)
     if blocks.any():
         s_block[blocks] = _block_points(routes, progress, length, width, now, a[blocks], b[blocks])
@@ -195,7 +193,7 @@ def distance_to_standing(route, progress: float, speed: float, length: float, wi
     """[m] from a vehicle's front bumper to where it must stop short of the first of
     ``boxes`` (K, 4, 2) (slow vehicles as they stand) that its route runs into within
     its braking distance plus ``WATCH_MARGIN_M``; inf if none. The per-frame watch on
-    the egos (World._watch_egos): an ego is a policy that may stop anywhere at any
+    the egos (TrafficRegulation.watch_egos): an ego is a policy that may stop anywhere at any
     moment, which the 0.5 s right-of-way check sees up to half a second late."""
     reach = speed * speed / (2 * WATCH_BRAKE) + WATCH_MARGIN_M
     ds = BLOCK_SAMPLES_M[BLOCK_SAMPLES_M <= reach]
@@ -203,7 +201,7 @@ def distance_to_standing(route, progress: float, speed: float, length: float, wi
     pts, hd = route.pose_at(progress + ds)
     own = box_corners(pts, hd, np.full(m, length + 2 * BLOCK_MARGIN_M), np.full(m, width + 2 * WATCH_SIDE_M))
     k = len(boxes)
-    hit = boxes_overlap(np.repeat(own, k, axis=0), np.tile(boxes, (m, 1, 1))).reshape(m, k).any(axis=1)
+    hit = paired_boxes_overlap(np.repeat(own, k, axis=0), np.tile(boxes, (m, 1, 1))).reshape(m, k).any(axis=1)
     if not hit.any():
         return np.inf
     return float(ds[max(int(np.argmax(hit)) - 1, 0)])
@@ -219,7 +217,7 @@ def _block_points(routes, progress, length, width, now, a, b) -> np.ndarray:
     for k, (i, j) in enumerate(zip(a, b)):
         pts, hd = routes[i].pose_at(progress[i] + BLOCK_SAMPLES_M)
         own = box_corners(pts, hd, np.full(m, length[i] + 2 * BLOCK_MARGIN_M), np.full(m, width[i]))
-        hit = boxes_overlap(own, np.repeat(now[j][None], m, axis=0))
+        hit = paired_boxes_overlap(own, np.repeat(now[j][None], m, axis=0))
         if hit.any():
             first = int(np.argmax(hit))
             # the sample before the first touching one is clear; its front bumper is the stop
@@ -247,7 +245,7 @@ def _stop_points(routes, progress, v_pred, length, width, big, first, a, b) -> n
     kk, mm, tt = np.nonzero(d < reach[:, None, None])  # only boxes close enough to touch
     meet = np.zeros((len(a), m), dtype=bool)
     if len(kk):
-        hit = boxes_overlap(own[a[kk], mm], big[b[kk], tt])
+        hit = paired_boxes_overlap(own[a[kk], mm], big[b[kk], tt])
         meet[kk[hit], mm[hit]] = True  # (2P, M)
     has = meet.any(axis=1)
     s_meet = np.where(has, progress[a] + STOP_SAMPLES_M[np.argmax(meet, axis=1)],

@@ -5,7 +5,7 @@ Everything is in the project's world frame: x east, y north (metres), heading
 counter-clockwise from +x (radians). Arrays are indexed by road user; egos are road
 users too (``ego_rows`` says which rows). Sensors and metrics read a
 :class:`Snapshot` and never touch highway-env objects, so they can be tested on
-constructed scenes.
+constructed scenes. :class:`GroundMap` is the painted ground the camera renders.
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from coopdrive.config import check
+from coopdrive.geometry import box_corners
 
 
 class ObjectClass(enum.IntEnum):
@@ -62,11 +63,7 @@ class Snapshot:
 
     def corners(self) -> np.ndarray:
         """(N, 4, 2) box corners, counter-clockwise: front-left, rear-left, rear-right, front-right."""
-        c, s = np.cos(self.heading), np.sin(self.heading)
-        fwd = np.stack([c, s], axis=-1) * (self.length / 2)[:, None]  # (N, 2)
-        left = np.stack([-s, c], axis=-1) * (self.width / 2)[:, None]  # (N, 2)
-        p = self.position
-        return np.stack([p + fwd + left, p - fwd + left, p - fwd - left, p + fwd - left], axis=1)
+        return box_corners(self.position, self.heading, self.length, self.width)
 
 
 def _as_polylines(items: tuple, name: str, min_points: int) -> None:

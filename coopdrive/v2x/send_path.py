@@ -28,12 +28,13 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from coopdrive.config import from_dict, jsonable
+from coopdrive.conventions import DEFAULT_GEO_ORIGIN_ALT_M, DEFAULT_GEO_ORIGIN_DEG
 from coopdrive.v2x.config import ChannelConfig, SdsmConfig, TokenConfig
 
 # The codec, channel and token modules are imported where they are used: reading a log
 # without replay never needs them (nor the ASN.1 compile they trigger).
 
-WORLD_GEO_ORIGIN = (42.30059, -83.69826, 250.0)  # (lat deg, lon deg, alt m): WorldConfig's default
+WORLD_GEO_ORIGIN = (*DEFAULT_GEO_ORIGIN_DEG, DEFAULT_GEO_ORIGIN_ALT_M)  # (lat deg, lon deg, alt m): WorldConfig's default
 
 # (name, numpy dtype) of each array of a track list (one entry per track). The float32
 # members are the precision at which a track is sent and logged: the env sends what a

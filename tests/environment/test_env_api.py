@@ -77,7 +77,7 @@ def test_masks_are_bool_and_map_lanes_fit_the_planner_default():
     from omniv2x.config import PlannerConfig
 
     from coopdrive.data import schema
-    from coopdrive.layout import MAP_POINTS
+    from coopdrive.conventions import MAP_POINTS
 
     env = coopdrive.parallel_env("intersection-occluded", overrides=("map_rate_hz=1.0", *SHORT))
     obs, _ = env.reset(seed=0)
