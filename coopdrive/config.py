@@ -30,6 +30,7 @@ except ModuleNotFoundError:  # Python 3.10
 T = TypeVar("T")
 
 PRESET_KINDS = ("envs", "agents")
+PRESET_WORDS = {"envs": "scenario", "agents": "agent"}  # what a user calls a preset of each kind
 
 
 class ConfigError(ValueError):
@@ -77,7 +78,7 @@ def resolve_preset(kind: str, name_or_path: str | Path) -> Path:
     path = presets_dir(kind) / f"{name_or_path}.toml"
     if not path.is_file():
         raise ConfigError(
-            f"no {kind} preset named {str(name_or_path)!r}; available: "
+            f"no {PRESET_WORDS[kind]} named {str(name_or_path)!r}; available: "
             f"{', '.join(preset_names(kind)) or '(none)'} (or give a path to a .toml file)"
         )
     return path

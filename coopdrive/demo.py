@@ -15,8 +15,7 @@ import json
 import os
 from pathlib import Path
 
-from coopdrive.eval import evaluate
-from coopdrive.eval_cli import format_table
+from coopdrive.cli_args import integer
 
 SCENARIO = "intersection-occluded"
 # (label, ego preset, RSU preset, scenario overrides): each row of the demo's table.
@@ -36,8 +35,8 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         description="Run the ego with camera + V2X through the occluded intersection under several RSU "
         "policies and byte budgets (and the privileged expert as reference); print the table, write "
         "demo.png, demo.gif and demo.json into --out.")
-    p.add_argument("--episodes", type=int, default=20, help="episodes per row (default 20)")
-    p.add_argument("--seed", type=int, default=0, help="first episode seed")
+    p.add_argument("--episodes", type=integer(1), default=20, help="episodes per row (default 20)")
+    p.add_argument("--seed", type=integer(0), default=0, help="first episode seed (default 0)")
     p.add_argument("--out", default="runs/demo", help="output folder (default runs/demo)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="scenario override applied to every row (repeatable)")
@@ -47,8 +46,9 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.episodes < 1:
-        raise ValueError(f"--episodes {args.episodes}: expected >= 1")
+    from coopdrive.eval import evaluate
+    from coopdrive.eval_cli import format_table
+
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     rows = []
@@ -61,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
     print(format_table([{**r, "rsu": r["label"]} for r in rows]))  # the label names policy and budget
     plot = out / "demo.png"
     _plot(rows, plot)
-    report = {"scenario": SCENARIO, "episodes": args.episodes, "seed": args.seed, "plot": str(plot),
+    report = {"command": "demo", "scenario": SCENARIO, "episodes": args.episodes, "seed": args.seed, "plot": str(plot),
               "gif": str(out / "demo.gif"),
               "rows": [{k: v for k, v in r.items() if k != "records"} for r in rows]}
     _write_atomic(out / "demo.json", json.dumps(report, indent=1, default=float))

@@ -29,7 +29,6 @@ from typing import Callable, Sequence
 import numpy as np
 from scipy import stats
 
-from coopdrive.config import preset_names
 from coopdrive.environment.episodes import PolicyTeam
 from coopdrive.environment.parallel import CoopDriveEnv
 from coopdrive.rewards import TTC_HORIZON_S
@@ -136,13 +135,6 @@ class _EgoTally:
                 "min_ttc_s": self.min_ttc, "hidden_share": self.hidden / steps}
 
 
-def rsu_preset(name: str) -> str:
-    """An RSU preset by its policy's short name ("risk" -> "rsu-risk"), its full name or a path."""
-    if name.endswith(".toml") or name in preset_names("agents"):
-        return name
-    return f"rsu-{name}" if f"rsu-{name}" in preset_names("agents") else name
-
-
 def frame_of(env: CoopDriveEnv, obs: dict) -> np.ndarray:
     """(H, W, 3) uint8 GIF frame: the top-down view (camera-visible users, RSU tracks,
     delivered messages) over the first ego's current camera image, scaled to its width."""
@@ -211,7 +203,7 @@ def evaluate(scenario: str, ego: str, rsu: str, episodes: int, seed: int = 0, *,
     if episodes < 1:
         raise ValueError(f"episodes={episodes}; expected >= 1")
     env = CoopDriveEnv(scenario, overrides=tuple(overrides), render_mode="rgb_array" if render else None)
-    team = PolicyTeam(env, ego, rsu_preset(rsu), tuple(ego_overrides), tuple(rsu_overrides))
+    team = PolicyTeam(env, ego, rsu, tuple(ego_overrides), tuple(rsu_overrides))
     seeds = [seed + k for k in range(episodes)]
     records = []
     iterator = seeds

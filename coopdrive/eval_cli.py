@@ -14,7 +14,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from coopdrive.eval import CONVENTIONS, evaluate
+from coopdrive.cli_args import AGENT_HELP, SCENARIO_HELP, ArgumentValueError, agents, integer, scenario
 
 COLUMNS = ("ego", "rsu", "collision %", "at-fault %", "arrived %", "route compl.", "progress m", "jerk", "a_lat",
            "min TTC s", "B/s per RSU")
@@ -24,36 +24,37 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "eval", help="closed-loop evaluation of ego and RSU policies on a scenario",
         description="Run seeded closed-loop episodes (seeds SEED .. SEED+N-1) and print collision, "
-        "route completion, progress, comfort and RSU bytes/s with 95 % intervals (Wilson for rates, "
-        "Student-t for means).")
-    p.add_argument("--scenario", default="intersection-occluded", help="scenario preset name or TOML path")
-    p.add_argument("--ego", default="expert", help="ego preset(s), comma-separated (e.g. expert,idm-camera)")
-    p.add_argument("--rsu", default="none", help="RSU preset(s), comma-separated (none, all, risk, rsu-aoi, ...)")
-    p.add_argument("--episodes", type=int, default=20, help="episodes per row (default 20)")
-    p.add_argument("--seed", type=int, default=0, help="first episode seed (default 0)")
+        "route completion, progress, comfort and RSU bytes/s with 95 % intervals: Wilson score for "
+        "shares, seeded bootstrap percentile for means (both stay inside the metric's range).")
+    p.add_argument("--scenario", type=scenario, default="intersection-occluded", help=SCENARIO_HELP)
+    p.add_argument("--ego", type=agents, default="expert",
+                   help=f"ego {AGENT_HELP}; comma-separated for several rows (default expert)")
+    p.add_argument("--rsu", type=agents, default="none",
+                   help=f"RSU {AGENT_HELP}; comma-separated for several rows (default none)")
+    p.add_argument("--episodes", type=integer(1), default=20, help="episodes per row (default 20)")
+    p.add_argument("--seed", type=integer(0), default=0, help="first episode seed (default 0)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="scenario override, e.g. world.duration_s=30 (repeatable)")
     p.add_argument("--ego-set", dest="ego_overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="ego preset override, e.g. params.time_gap_s=2 (repeatable)")
-    p.add_argument("--max-steps", type=int, default=None, help="cut episodes after this many 0.5 s steps")
+    p.add_argument("--max-steps", type=integer(1), default=None, help="cut episodes after this many 0.5 s steps")
     p.add_argument("--render", metavar="OUT.gif", help="write a GIF of one episode of the first row")
-    p.add_argument("--render-episode", type=int, default=0, help="which episode (index) to draw")
+    p.add_argument("--render-episode", type=integer(0), default=0,
+                   help="which episode (index, 0..episodes-1) to draw")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-records", action="store_true", help="leave per-episode records out of --json")
     p.add_argument("--json", action="store_true", help="end with one JSON object")
     p.set_defaults(func=run)
 
 
-def _split(text: str) -> list[str]:
-    items = [s.strip() for s in text.split(",") if s.strip()]
-    if not items:
-        raise ValueError(f"no preset in {text!r}")
-    return items
-
-
 def run(args: argparse.Namespace) -> int:
+    from coopdrive.eval import evaluate
+
+    if args.render_episode >= args.episodes:
+        raise ArgumentValueError("--render-episode", f"got {args.render_episode}, expected 0..{args.episodes - 1} "
+                                 f"(--episodes {args.episodes})")
     rows = []
-    for k, (ego, rsu) in enumerate((e, r) for e in _split(args.ego) for r in _split(args.rsu)):
+    for k, (ego, rsu) in enumerate((e, r) for e in args.ego for r in args.rsu):
         rows.append(evaluate(args.scenario, ego, rsu, args.episodes, args.seed, overrides=args.overrides,
                              ego_overrides=args.ego_overrides, render=args.render if k == 0 else None,
                              render_episode=args.render_episode, progress=not args.no_progress,
@@ -64,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         if args.no_records:
             rows = [{k: v for k, v in r.items() if k != "records"} for r in rows]
-        print(json.dumps({"scenario": args.scenario, "rows": rows}, default=float))
+        print(json.dumps({"command": "eval", "scenario": args.scenario, "rows": rows}, default=float))
     return 0
 
 
@@ -78,6 +79,8 @@ def _mean(x: dict, digits: int = 2) -> str:
 
 def format_table(rows: list[dict]) -> str:
     """A plain-text table, one line per (ego, rsu) summary, with the conventions below it."""
+    from coopdrive.eval import CONVENTIONS
+
     body = []
     for r in rows:
         bps = " ".join(f"{n}:{v['mean']:.0f}" for n, v in r["bytes_per_s"].items()) or "-"

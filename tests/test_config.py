@@ -134,7 +134,7 @@ def test_bad_toml_and_missing_files_are_named(tmp_path):
         load_preset(Top, "envs", bad)
     with pytest.raises(ConfigError, match="does not exist"):
         resolve_preset("envs", tmp_path / "nothere.toml")
-    with pytest.raises(ConfigError, match="no envs preset named 'no-such-scenario'; available: "):
+    with pytest.raises(ConfigError, match="no scenario named 'no-such-scenario'; available: "):
         resolve_preset("envs", "no-such-scenario")
     with pytest.raises(ConfigError, match="preset kind 'maps' is unknown"):
         presets_dir("maps")

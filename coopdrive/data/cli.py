@@ -12,22 +12,12 @@ import argparse
 import json
 import sys
 
-from coopdrive.data.collect import DEFAULT_SHARD_EPISODES
+from coopdrive.cli_args import AGENT_HELP, SCENARIO_HELP, integer, number
 
 
 def _fail(message: str) -> int:
     print(f"error: {message}", file=sys.stderr)
     return 2
-
-
-def _positive(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{value} must be >= 1")
-    return value
 
 
 def add_commands(subparsers: argparse._SubParsersAction) -> None:
@@ -38,15 +28,20 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         "manifest.json into --out. Seeds follow from --seed, so the same command gives the same log. "
         "Rerunning the same command resumes (skips finished episodes; a kill loses at most the shards "
         "in flight); --overwrite starts over.")
-    p.add_argument("--scenario", required=True, help="scenario preset name or path to a TOML")
-    p.add_argument("--ego", default="expert", help="ego agent preset (default: expert)")
-    p.add_argument("--rsu", default="none", help="RSU policy preset (default: none = ego-only rows)")
-    p.add_argument("--episodes", type=_positive, required=True, help="number of episodes (0 .. N-1)")
-    p.add_argument("--workers", type=_positive, default=1, help="worker processes (default: 1)")
+    # Names are not checked here: a registered episode source (coopdrive.data.sources)
+    # decides what it accepts; the simulator's accepts the scenario and agent presets.
+    p.add_argument("--scenario", required=True, help=SCENARIO_HELP)
+    p.add_argument("--ego", default="expert", help=f"ego {AGENT_HELP} (default expert)")
+    p.add_argument("--rsu", default="none", help=f"RSU {AGENT_HELP} (default none: no V2X objects in the rows)")
+    p.add_argument("--episodes", type=integer(1), required=True, help="number of episodes (0 .. N-1)")
+    p.add_argument("--workers", type=integer(1), default=1, help="worker processes (default: 1)")
     p.add_argument("--out", required=True, help="log folder (created if missing)")
-    p.add_argument("--seed", type=int, default=0, help="collection seed; episode seeds derive from it (default: 0)")
-    p.add_argument("--shard-episodes", type=_positive, default=DEFAULT_SHARD_EPISODES,
-                   help=f"episodes per shard (default: {DEFAULT_SHARD_EPISODES})")
+    p.add_argument("--seed", type=integer(0), default=0,
+                   help="collection seed; episode seeds derive from it (default: 0)")
+    # The default lives in coopdrive.data.collect; importing it here would load pyarrow
+    # for every command's --help.
+    p.add_argument("--shard-episodes", type=integer(1), default=None,
+                   help="episodes per shard (default: the collector's, a few MB per shard)")
     mode = p.add_mutually_exclusive_group()
     mode.add_argument("--resume", dest="overwrite", action="store_false",
                       help="continue a log in --out, skipping finished episodes (the default)")
@@ -82,19 +77,21 @@ def add_dataset_arguments(parser: argparse.ArgumentParser) -> None:
     :func:`dataset_kwargs` turns the parsed flags into ``LogDataset`` keyword arguments.
     """
     g = parser.add_argument_group("log reading")
-    g.add_argument("--fraction", type=float, default=1.0,
+    g.add_argument("--fraction", type=number(0, 1, low_open=True), default=1.0,
                    help="seeded share of the split's episodes, e.g. 0.01 or 0.1 (default: 1)")
-    g.add_argument("--split-seed", type=int, default=0, help="seed of the episode split and fractions")
+    g.add_argument("--split-seed", type=integer(0), default=0, help="seed of the episode split and fractions")
     g.add_argument("--skip-corrupt", action="store_true",
                    help="leave shards that fail their sha256 check out (counted) instead of stopping")
-    g.add_argument("--budget", type=float, metavar="B_PER_S", help="replay V2X with this byte budget per RSU")
-    g.add_argument("--latency", type=float, metavar="S", help="replay V2X with this latency")
-    g.add_argument("--object-dropout", type=float, default=0.0, help="replay: drop each track with this probability")
-    g.add_argument("--detection-noise", type=float, default=0.0, metavar="M",
+    g.add_argument("--budget", type=number(0, low_open=True), metavar="B_PER_S",
+                   help="replay V2X with this byte budget per RSU")
+    g.add_argument("--latency", type=number(0), metavar="S", help="replay V2X with this latency")
+    g.add_argument("--object-dropout", type=number(0, 1, high_open=True), default=0.0,
+                   help="replay: drop each track with this probability")
+    g.add_argument("--detection-noise", type=number(0), default=0.0, metavar="M",
                    help="replay: extra 1-sigma position noise per track axis")
-    g.add_argument("--localisation-noise", type=float, nargs=2, metavar=("M", "RAD"),
+    g.add_argument("--localisation-noise", type=number(0), nargs=2, metavar=("M", "RAD"),
                    help="replace the GNSS pose by the truth plus this 1-sigma noise")
-    g.add_argument("--replay-seed", type=int, default=0, help="seed of the replay draws")
+    g.add_argument("--replay-seed", type=integer(0), default=0, help="seed of the replay draws")
 
 
 def dataset_kwargs(args: argparse.Namespace) -> dict:
@@ -111,17 +108,30 @@ def _logs_help(args: argparse.Namespace) -> int:
     return 2
 
 
+def _agent_name(text: str) -> str:
+    """The one name of an agent preset (``risk`` -> ``rsu-risk``), so a log records the
+    same name whichever the user typed; names no preset knows go to the source as given."""
+    from coopdrive.config import ConfigError
+    from coopdrive.policies.registry import agent_preset
+
+    try:
+        return agent_preset(text)
+    except ConfigError:
+        return text
+
+
 def _collect(args: argparse.Namespace) -> int:
     from coopdrive.data.collect import collect
     from coopdrive.data.sources import get_source, plan_specs
 
+    args.ego, args.rsu = _agent_name(args.ego), _agent_name(args.rsu)
     try:
         resolved = get_source(args.scenario, args.ego, args.rsu)
         specs = plan_specs(args.scenario, resolved.config, args.episodes, args.seed)
         request = {"scenario": args.scenario, "ego": args.ego, "rsu": args.rsu, "base_seed": args.seed,
                    "workers": args.workers}
-        result = collect(args.out, resolved.source, specs, args.workers, shard_episodes=args.shard_episodes,
-                         overwrite=args.overwrite, request=request, source_name=resolved.name,
+        sizing = {} if args.shard_episodes is None else {"shard_episodes": args.shard_episodes}
+        result = collect(args.out, resolved.source, specs, args.workers, **sizing, overwrite=args.overwrite, request=request, source_name=resolved.name,
                          replay={args.scenario: resolved.replay} if resolved.replay else None,
                          progress=not args.no_progress)
     except KeyboardInterrupt:
@@ -134,7 +144,7 @@ def _collect(args: argparse.Namespace) -> int:
           f"writer {100 * result.writer_share:.1f} % of worker time")
     print(f"log {args.out}: {result.episodes_total} episodes")
     if args.json:
-        print(json.dumps(result.as_dict()))
+        print(json.dumps({"command": "collect", **result.as_dict()}))
     return 0
 
 
@@ -147,7 +157,10 @@ def _info(args: argparse.Namespace) -> int:
         return _fail(str(e))
     print(format_info(info))
     if args.json:
-        print(json.dumps(info))
+        # The per-scenario breakdown is the table: one row per scenario (docs/cli.md).
+        rows = [{"scenario": name, **figures} for name, figures in info["scenarios"].items()]
+        print(json.dumps({"command": "logs info", **{k: v for k, v in info.items() if k != "scenarios"},
+                          "rows": rows}))
     return 0
 
 
@@ -165,5 +178,9 @@ def _verify(args: argparse.Namespace) -> int:
     state = "ok" if report.passed else f"{len(report.corrupt)} corrupt"
     print(f"verified {report.checked} shards in {args.dir}: {state}")
     if args.json:
-        print(json.dumps(report.as_dict()))
+        # One row per shard line printed above (corrupt, then unlisted), as in docs/cli.md.
+        figures = {k: v for k, v in report.as_dict().items() if k not in ("corrupt", "unlisted")}
+        rows = [{"file": f, "state": "corrupt", "reason": r} for f, r in report.corrupt]
+        rows += [{"file": f, "state": "unlisted", "reason": "not in the manifest"} for f in report.unlisted]
+        print(json.dumps({"command": "logs verify", **figures, "rows": rows}))
     return 0 if report.passed else 1

@@ -113,12 +113,12 @@ def _as_json(value: Any) -> Any:
 
 def _check_resume(m: Manifest, out: Path, configs: dict, replay: dict, specs: Sequence[EpisodeSpec],
                   shard_episodes: int, camera_shape: tuple[int, ...]) -> None:
-    hint = "; rerun with --overwrite (overwrite=True) to start over, or collect into another folder"
+    hint = "; rerun with --overwrite to start over, or collect into another folder"
     where = str(out / MANIFEST_NAME)
     if m.camera_shape != tuple(camera_shape):
         raise CollectError(f"{where} has camera shape {list(m.camera_shape)}, this run {list(camera_shape)}{hint}")
     if m.request.get("shard_episodes", shard_episodes) != shard_episodes:
-        raise CollectError(f"{where} uses shard_episodes={m.request.get('shard_episodes')}, "
+        raise CollectError(f"{where} uses --shard-episodes {m.request.get('shard_episodes')}, "
                            f"this run {shard_episodes}{hint}")
     for scenario, config in configs.items():
         if scenario in m.configs and m.configs[scenario] != config:

@@ -1,7 +1,8 @@
 """``coopdrive sdsm|bsm|map decode|encode|size``: the V2X codec from the command line.
 
-The lead's ``coopdrive.cli`` calls :func:`add_commands` on its subparsers; every
-subcommand sets ``func(args) -> int``. Bad input gives exit code 2 and one line
+``coopdrive.cli`` calls :func:`add_commands` on its subparsers; every subcommand sets
+``func(args) -> int``. Flag values are checked by the shared types of
+:mod:`coopdrive.cli_args`; the codec and the samples are imported when a command runs. Bad input gives exit code 2 and one line
 ``error: ...`` on stderr. With ``--json`` the last line of output is one JSON object.
 Byte figures are J2735 MessageFrames; the IEEE 1609.2 security envelope and the lower
 layers are not counted.
@@ -16,17 +17,17 @@ import sys
 from pathlib import Path
 from typing import Callable
 
-from coopdrive.v2x import codec, samples
-from coopdrive.v2x.bsm import encode_bsm
+from coopdrive.cli_args import integer, number, one_of
+from coopdrive.v2x import codec
 from coopdrive.v2x.errors import V2XError
-from coopdrive.v2x.mapdata import encode_map
-from coopdrive.v2x.schema import schema
-from coopdrive.v2x.sdsm import CONTENT_LEVELS, encode_sdsm
+from coopdrive.v2x.sdsm import CONTENT_LEVELS
 
 NOT_COUNTED = "IEEE 1609.2 security envelope and lower layers not counted"
 PAPER_ASSUMED_BPS = 1408  # [B/s] OmniV2X paper: 16 objects x 44 B x 2 Hz
 PAPER_MEASURED_JSON_BPS = 4231  # [B/s] OmniV2X paper, measured as JSON
 _HEX = set(string.hexdigits)
+MIXES = ("vehicles", "mixed")  # the object mixes of samples.sample_sdsm
+MAX_RATE_HZ = 100.0  # [Hz] highest --rate of `size` (J2735 messages go at 10 Hz at most)
 
 
 class InputError(Exception):
@@ -57,16 +58,19 @@ def add_commands(subparsers) -> None:
         s = sub.add_parser("size", help="bytes per message (UPER and JSON) and bytes per second",
                            description=f"Sizes of representative messages; {NOT_COUNTED}.")
         if kind == "sdsm":
-            s.add_argument("--objects", type=int, default=16, help="objects per message, 1..256 (default 16)")
-            s.add_argument("--content", choices=CONTENT_LEVELS, help="one content level (default: all)")
-            s.add_argument("--mix", choices=("vehicles", "mixed"), default="vehicles",
+            s.add_argument("--objects", type=integer(1, 256), default=16, help="objects per message, 1..256 (default 16)")
+            s.add_argument("--content", type=one_of(CONTENT_LEVELS), metavar="{" + ",".join(CONTENT_LEVELS) + "}",
+                           help="one content level (default: all)")
+            s.add_argument("--mix", type=one_of(MIXES), default="vehicles", metavar="{" + ",".join(MIXES) + "}",
                            help="all vehicles, or vehicles, pedestrians and cyclists (default vehicles)")
         if kind == "map":
-            s.add_argument("--lanes", type=int, default=16, help="lanes of the intersection, 1..255 (default 16)")
-            s.add_argument("--nodes", type=int, default=3, help="nodes per lane, 2..63 (default 3)")
-            s.add_argument("--connections", type=int, default=2, help="connections per ingress lane, 0..16 (default 2)")
+            s.add_argument("--lanes", type=integer(1, 255), default=16, help="lanes of the intersection, 1..255 (default 16)")
+            s.add_argument("--nodes", type=integer(2, 63), default=3, help="nodes per lane, 2..63 (default 3)")
+            s.add_argument("--connections", type=integer(0, 16), default=2,
+                           help="connections per ingress lane, 0..16 (default 2)")
         default_rate = {"sdsm": 2.0, "bsm": 10.0, "map": 1.0}[kind]
-        s.add_argument("--rate", type=float, default=default_rate, help=f"messages per second (default {default_rate:g})")
+        s.add_argument("--rate", type=number(0, MAX_RATE_HZ, low_open=True), default=default_rate,
+                       help=f"messages per second, 0 < rate <= {MAX_RATE_HZ:g} (default {default_rate:g})")
         s.add_argument("--json", action="store_true", help="print the figures as one JSON object on the last line")
         s.set_defaults(func=_size_command(kind))
 
@@ -157,23 +161,20 @@ def _encode_command(kind: str):
         frame = codec.encode(kind, value)
         print(frame.hex())
         if args.json:
-            print(json.dumps({"kind": kind, "hex": frame.hex(), "bytes": len(frame)}))
+            print(json.dumps({"command": f"{kind} encode", "kind": kind, "hex": frame.hex(), "bytes": len(frame)}))
         return 0
     return run
 
 
-def _check_range(name: str, value: int, lo: int, hi: int) -> None:
-    if not lo <= value <= hi:
-        raise InputError(f"--{name}={value} out of {lo}..{hi}")
-
-
 def size_rows(kind: str, args: argparse.Namespace) -> list[dict]:
-    """The figures ``<kind> size`` prints, one row per variant."""
-    if not (args.rate > 0 and args.rate <= 100):
-        raise InputError(f"--rate={args.rate:g} out of 0 < rate <= 100")
+    """The figures ``<kind> size`` prints, one row per variant (flags checked by the parser)."""
+    from coopdrive.v2x import samples
+    from coopdrive.v2x.bsm import encode_bsm
+    from coopdrive.v2x.mapdata import encode_map
+    from coopdrive.v2x.sdsm import encode_sdsm
+
     rows = []
     if kind == "sdsm":
-        _check_range("objects", args.objects, 1, 256)
         msg = samples.sample_sdsm(args.objects, args.mix)
         for content in [args.content] if args.content else CONTENT_LEVELS:
             frame = encode_sdsm(msg, content)
@@ -181,9 +182,6 @@ def size_rows(kind: str, args: argparse.Namespace) -> list[dict]:
     elif kind == "bsm":
         rows.append(_row(kind, "core", encode_bsm(samples.sample_bsm()), args.rate))
     else:
-        _check_range("lanes", args.lanes, 1, 255)
-        _check_range("nodes", args.nodes, 2, 63)
-        _check_range("connections", args.connections, 0, 16)
         frame = encode_map(samples.sample_map(args.lanes, args.nodes, args.connections))
         rows.append(_row(kind, f"{args.lanes} lanes x {args.nodes} nodes", frame, args.rate, lanes=args.lanes))
     return rows
@@ -195,6 +193,8 @@ def _row(kind: str, content: str, frame: bytes, rate: float, objects: int = 0, l
     row = {"content": content, "uper_bytes": len(frame), "uper_bytes_per_s": len(frame) * rate,
            "json_bytes": json_b, "json_bytes_per_s": json_b * rate}
     if objects:
+        from coopdrive.v2x.schema import schema
+
         node = schema().node("DetectedObjectData")
         bits = sum(node.check(o, "") for o in value["objects"])
         row["bits_per_object"] = bits / objects
@@ -222,22 +222,10 @@ def _size_command(kind: str):
             print(f"OmniV2X paper: {PAPER_ASSUMED_BPS} B/s assumed (44 B/object), "
                   f"{PAPER_MEASURED_JSON_BPS} B/s measured as JSON")
         if args.json:
-            doc = {"kind": kind, "rate_hz": args.rate, "rows": rows, "not_counted": NOT_COUNTED}
+            doc = {"command": f"{kind} size", "kind": kind, "rate_hz": args.rate, "rows": rows, "not_counted": NOT_COUNTED}
             if kind == "sdsm":
                 doc.update(objects=args.objects, mix=args.mix, paper_assumed_bytes_per_s=PAPER_ASSUMED_BPS,
                            paper_measured_json_bytes_per_s=PAPER_MEASURED_JSON_BPS)
             print(json.dumps(doc))
         return 0
     return run
-
-
-def main(argv: list[str] | None = None) -> int:
-    """Run the V2X commands alone (``python -m coopdrive.v2x.cli sdsm size``)."""
-    parser = argparse.ArgumentParser(prog="coopdrive", description="coopdrive V2X message tools")
-    add_commands(parser.add_subparsers(dest="command", required=True))
-    args = parser.parse_args(argv)
-    return args.func(args)
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -1,7 +1,9 @@
 """Encode and decode J2735 MessageFrames carrying an SDSM, a BSM or a MAP, in UPER and
 in JSON (X.697 JER), with validation on both sides.
 
-The modules are compiled by asn1tools once per process (:func:`uper`, :func:`jer`).
+The modules are parsed once per process and compiled by asn1tools from that one parse
+into both codecs (:func:`uper`, :func:`jer`), on first use: importing this module does
+not import asn1tools.
 Values are asn1tools' Python form of the J2735 members (raw integers, enumeration
 names); :mod:`coopdrive.v2x.sdsm` and friends convert them to SI objects.
 
@@ -23,17 +25,29 @@ import functools
 import json
 import math
 from dataclasses import dataclass
-from typing import Any
-
-import asn1tools
+from typing import TYPE_CHECKING, Any
 
 from coopdrive.v2x.errors import V2XDecodeError, V2XError, V2XValueError
-from coopdrive.v2x.schema import module_paths, schema
+from coopdrive.v2x.schema import parsed_modules, schema
 
-# Low-level exceptions asn1tools (and bitstruct under it) can raise on malformed input;
-# RuntimeError covers its unsupported-feature errors (e.g. huge extension lengths).
-_DECODE_FAILURES = (asn1tools.Error, ValueError, IndexError, KeyError, TypeError,
-                    AttributeError, OverflowError, RuntimeError, UnicodeDecodeError)
+if TYPE_CHECKING:
+    import asn1tools
+
+
+@functools.cache
+def _asn1_error() -> type[Exception]:
+    """asn1tools' base exception (imported with the codecs, not with this module)."""
+    import asn1tools
+
+    return asn1tools.Error
+
+
+@functools.cache
+def _decode_failures() -> tuple[type[BaseException], ...]:
+    """Low-level exceptions asn1tools (and bitstruct under it) can raise on malformed
+    input; RuntimeError covers its unsupported-feature errors (e.g. huge extension lengths)."""
+    return (_asn1_error(), ValueError, IndexError, KeyError, TypeError,
+            AttributeError, OverflowError, RuntimeError, UnicodeDecodeError)
 
 
 @dataclass(frozen=True)
@@ -67,14 +81,19 @@ def kind_of(name: str) -> MessageKind:
 
 @functools.cache
 def uper() -> asn1tools.compiler.Specification:
-    """The project's modules compiled for UPER, once per process."""
-    return asn1tools.compile_files([str(p) for p in module_paths()], "uper")
+    """The project's modules compiled for UPER, once per process, from the one parse."""
+    import asn1tools
+
+    return asn1tools.compile_dict(parsed_modules(), "uper")
 
 
 @functools.cache
 def jer() -> asn1tools.compiler.Specification:
-    """The project's modules compiled for JSON encoding rules (X.697), once per process."""
-    return asn1tools.compile_files([str(p) for p in module_paths()], "jer")
+    """The project's modules compiled for JSON encoding rules (X.697), once per process,
+    from the one parse."""
+    import asn1tools
+
+    return asn1tools.compile_dict(parsed_modules(), "jer")
 
 
 def validate(kind: str, value: Any) -> int:
@@ -106,7 +125,7 @@ def encode_payload(kind: str, value: Any) -> bytes:
     validate(kind, value)
     try:
         return uper().encode(k.type_name, value)
-    except asn1tools.Error as e:
+    except _asn1_error() as e:
         raise V2XValueError(f"{k.title}: cannot encode: {e}") from None
 
 
@@ -130,7 +149,7 @@ def unwrap(data: bytes, kind: str | None = None) -> tuple[MessageKind, bytes]:
         raise V2XDecodeError(f"MessageFrame: {len(data)} bytes is too short (a frame has at least 3)")
     try:
         frame = uper().decode("MessageFrame", bytes(data))
-    except _DECODE_FAILURES as e:
+    except _decode_failures() as e:
         raise V2XDecodeError(f"MessageFrame: not a valid UPER frame ({_reason(e)})") from None
     if data[0] & 0x80:
         raise V2XDecodeError("MessageFrame: extension bit set; no J2735 frame uses extensions")
@@ -161,7 +180,7 @@ def decode_payload(kind: str, payload: bytes) -> dict[str, Any]:
         raise V2XDecodeError(f"{k.title}: empty payload")
     try:
         value = uper().decode(k.type_name, bytes(payload))
-    except _DECODE_FAILURES as e:
+    except _decode_failures() as e:
         raise V2XDecodeError(f"{k.title}: not a valid UPER {k.type_name} ({_reason(e)})") from None
     bits = _check_decoded(k, value)
     if bits is not None and payload_bytes_of(bits) != len(payload):
@@ -201,7 +220,7 @@ def to_json(kind: str, value: Any, indent: int | None = None) -> str:
     validate(kind, value)
     try:
         body = jer().encode(k.type_name, value)
-    except asn1tools.Error as e:
+    except _asn1_error() as e:
         raise V2XValueError(f"{k.title}: cannot encode as JSON: {e}") from None
     text = '{"messageId":%d,"value":%s}' % (k.message_id, body.decode())
     if indent is None:
@@ -237,7 +256,7 @@ def from_json(text: str | bytes, kind: str | None = None) -> tuple[str, dict[str
         raise V2XDecodeError('JSON: expected {"messageId": ..., "value": {...}}')
     try:
         value = jer().decode(found.type_name, json.dumps(body).encode())
-    except _DECODE_FAILURES as e:
+    except _decode_failures() as e:
         raise V2XDecodeError(f"{found.title}: JSON does not match {found.type_name} ({_reason(e)})") from None
     try:
         schema().check(found.type_name, value)

@@ -13,12 +13,13 @@ value. The same walk returns the number of bits of the value's UPER encoding
 
 from __future__ import annotations
 
+import ast
 import functools
+import hashlib
+import os
 from importlib import resources
 from pathlib import Path
 from typing import Any
-
-import asn1tools
 
 from coopdrive.v2x.errors import V2XValueError
 
@@ -31,10 +32,63 @@ def module_paths() -> list[Path]:
     return [Path(str(folder.joinpath(name))) for name in MODULE_FILES]
 
 
+CACHE_ENV = "COOPDRIVE_CACHE_DIR"  # overrides where the parsed modules are cached
+
+
 @functools.cache
 def parsed_modules() -> dict[str, Any]:
-    """The modules parsed once per process (asn1tools' dictionary form)."""
-    return asn1tools.parse_files([str(p) for p in module_paths()])
+    """The modules parsed once (asn1tools' dictionary form, pre-processed).
+
+    Parsing is the slow step (asn1tools' pyparsing grammar takes about a second); the
+    UPER and JSON codecs (:func:`coopdrive.v2x.codec.uper`, :func:`~coopdrive.v2x.codec.jer`)
+    and this module's checker are all built from this one dictionary. It is
+    pre-processed here (asn1tools' ``pre_process_dict``, which each compile repeats
+    idempotently) so every user sees the same form whatever order they are built in.
+
+    The result is cached on disk (:func:`cache_path`), keyed by the modules' text and
+    asn1tools' version, as a Python literal read back with ``ast.literal_eval`` (data
+    only, no code runs); a missing, stale or unreadable cache is parsed again, and a
+    cache that cannot be written is skipped. So a fresh process pays the parse once per
+    installation, not once per command.
+    """
+    import asn1tools
+
+    texts = [p.read_bytes() for p in module_paths()]
+    path = cache_path(texts, asn1tools.__version__)
+    if path is not None:
+        try:
+            return ast.literal_eval(path.read_text(encoding="ascii"))
+        except (OSError, ValueError, SyntaxError, MemoryError, RecursionError):
+            pass  # no cache yet, or a damaged one: parse and rewrite it
+    modules = asn1tools.pre_process_dict(asn1tools.parse_files([str(p) for p in module_paths()]))
+    if path is not None:
+        _write_cache(path, repr(modules))
+    return modules
+
+
+def cache_path(texts: list[bytes], asn1tools_version: str) -> Path | None:
+    """The cache file of the parsed modules (``$COOPDRIVE_CACHE_DIR``, else
+    ``$XDG_CACHE_HOME/coopdrive``, else ``~/.cache/coopdrive``); None without a home."""
+    folder = os.environ.get(CACHE_ENV)
+    if not folder:
+        base = os.environ.get("XDG_CACHE_HOME") or (os.path.join(os.path.expanduser("~"), ".cache")
+                                                    if os.path.expanduser("~") != "~" else "")
+        if not base:
+            return None
+        folder = os.path.join(base, "coopdrive")
+    key = hashlib.sha256(asn1tools_version.encode() + b"\0" + b"\0".join(texts)).hexdigest()[:32]
+    return Path(folder) / f"asn1-parsed-{key}.py"
+
+
+def _write_cache(path: Path, text: str) -> None:
+    """Write atomically (a rename), so a concurrent reader sees all of it or nothing."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
+        tmp.write_text(text, encoding="ascii")
+        os.replace(tmp, path)
+    except OSError:
+        pass  # a read-only home: every process parses, which is slower but correct
 
 
 @functools.cache

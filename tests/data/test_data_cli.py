@@ -56,8 +56,10 @@ def test_collect_then_info(tmp_path, capsys, registered):
     code, stdout, _ = _run(["logs", "info", str(out), "--json"], capsys)
     assert code == 0
     info = json.loads(stdout.strip().splitlines()[-1])
-    assert info["totals"]["episodes"] == 3 and info["scenarios"]["synthetic-town"]["rows"] == 24
-    assert info["request"]["rsu"] == "nearest-k" and info["request"]["base_seed"] == 7
+    assert info["totals"]["episodes"] == 3 and info["rows"] == [{"scenario": "synthetic-town", "shards": 1, "episodes": 3, "rows": 24,
+                                                                   "bytes": info["rows"][0]["bytes"]}]
+    assert info["request"]["rsu"] == "rsu-nearest-k"  # the short name is recorded by its one name
+    assert info["request"]["base_seed"] == 7
     assert info["source"] == "tests.synthetic" and info["bytes_per_sample"] > 0
     assert info["sample_row"]["columns"]["camera"] == "73728 bytes"
     assert "per scenario" in stdout and "sample row" in stdout
@@ -71,7 +73,7 @@ def test_unregistered_combination_is_a_one_line_error(tmp_path, capsys):
     lines = err.strip().splitlines()
     assert code == 2 and len(lines) == 1
     assert lines[0].startswith("error: no episode source is registered for scenario='intersection', "
-                               "ego='expert', rsu='none'")
+                               "ego='expert', rsu='rsu-none'")
     assert not (tmp_path / "x").exists()
 
 

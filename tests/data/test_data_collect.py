@@ -69,7 +69,7 @@ def test_resume_refuses_another_config_or_seed(tmp_path):
         make_log(out, other, 2)
     with pytest.raises(CollectError, match="episode 0 of 'syn' was collected with seed"):
         make_log(out, SMALL, 2, base_seed=9)
-    with pytest.raises(CollectError, match="shard_episodes=2, this run 1"):
+    with pytest.raises(CollectError, match="--shard-episodes 2, this run 1"):
         make_log(out, SMALL, 2, shard_episodes=1)
     specs = plan_specs("syn", other.config(), 2, 0)
     result = collect(out, other, specs, overwrite=True, shard_episodes=2, progress=False)

@@ -46,7 +46,7 @@ def test_one_flipped_byte_is_reported_by_name(v2x_log_copy, capsys):
     assert code == 1
     assert f"CORRUPT {victim}: sha256" in out
     report = json.loads(out.strip().splitlines()[-1])
-    assert [c["file"] for c in report["corrupt"]] == [victim] and report["ok"] == 5
+    assert [(r["file"], r["state"]) for r in report["rows"]] == [(victim, "corrupt")] and report["ok"] == 5
 
     with pytest.raises(CorruptShardError, match=f"shard '{victim}' is corrupt: sha256.*skip_corrupt"):
         LogDataset(v2x_log_copy, split="all")

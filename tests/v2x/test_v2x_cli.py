@@ -1,24 +1,25 @@
-"""The sdsm/bsm/map commands, through a parser built like the lead's ``coopdrive``."""
+"""The sdsm/bsm/map commands, through ``coopdrive``'s own entry point."""
 
 from __future__ import annotations
 
-import argparse
 import io
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 
-from coopdrive.v2x.cli import add_commands
+from coopdrive.cli import main
 
 DATA = Path(__file__).parent / "data"
 
 
 def run(argv: list[str], capsys) -> tuple[int, str, str]:
-    parser = argparse.ArgumentParser(prog="coopdrive")
-    add_commands(parser.add_subparsers(dest="command", required=True))
-    args = parser.parse_args(argv)
-    code = args.func(args)
+    try:
+        code = main(argv)
+    except SystemExit as e:  # argparse: --help (0) and bad flag values (2)
+        code = e.code
     out, err = capsys.readouterr()
     return code, out, err
 
@@ -65,9 +66,13 @@ def test_decode_a_binary_file_and_the_map(capsys, tmp_path, map_vector):
     (["sdsm", "decode", "00293"], "error: input: odd number of hex digits (5)"),
     (["bsm", "decode", "00293400313233343fdf9f2330dd90da406b49d200d693a3fe00000000014011800057700bffa3ff5b"
       "fef80011800c80000a0282805000"], "error: input: messageId=41 carries a SDSM, expected a BSM (20)"),
-    (["sdsm", "size", "--objects", "300"], "error: --objects=300 out of 1..256"),
-    (["sdsm", "size", "--rate", "0"], "error: --rate=0 out of 0 < rate <= 100"),
-    (["map", "size", "--nodes", "1"], "error: --nodes=1 out of 2..63"),
+    (["sdsm", "size", "--objects", "300"], "error: --objects: got '300', expected an integer in 1..256"),
+    (["sdsm", "size", "--objects", "many"], "error: --objects: got 'many', expected an integer in 1..256"),
+    (["sdsm", "size", "--rate", "0"], "error: --rate: got '0', expected a number > 0 and <= 100"),
+    (["sdsm", "size", "--rate", "nan"], "error: --rate: got 'nan', expected a number > 0 and <= 100"),
+    (["sdsm", "size", "--content", "max"], "error: --content: got 'max', expected one of minimal, vehicle, full"),
+    (["map", "size", "--nodes", "1"], "error: --nodes: got '1', expected an integer in 2..63"),
+    (["map", "size", "--connections", "-1"], "error: --connections: got '-1', expected an integer in 0..16"),
     (["sdsm", "encode", "/nonexistent.json"], "error: /nonexistent.json: cannot read (No such file or directory)"),
 ])
 def test_bad_input_is_one_line_and_exit_code_2(argv, message, capsys):
@@ -118,7 +123,15 @@ def test_bsm_and_map_size(capsys):
 
 def test_help_texts(capsys):
     for argv in (["sdsm", "--help"], ["sdsm", "size", "--help"], ["map", "decode", "--help"]):
-        with pytest.raises(SystemExit) as e:
-            run(argv, capsys)
-        assert e.value.code == 0
-        assert "usage:" in capsys.readouterr().out
+        code, out, _ = run(argv, capsys)
+        assert code == 0 and "usage:" in out
+
+
+def test_a_closed_pipe_ends_quietly(tmp_path):
+    # `coopdrive sdsm decode FILE | head -1`: the reader leaves after one line, long before
+    # the ~1 MB of JSON is written (more than a pipe buffers), so the writer meets EPIPE
+    many = tmp_path / "many.hex"
+    many.write_text((DATA / "sdsm-v2xhub.hex").read_text() * 100)
+    command = f"{sys.executable} -m coopdrive.cli sdsm decode {many} | head -1"
+    done = subprocess.run(["bash", "-c", command], capture_output=True, text=True, timeout=300)
+    assert done.stdout == "{\n" and done.stderr == ""
