@@ -18,16 +18,19 @@ per-episode records. Conventions, named in every summary (``conventions``):
   capped at its 5 s horizon;
 - bytes/s: SDSM + MAP bytes each RSU put on the air per second of episode (UPER,
   MessageFrame included, no security envelope);
-- intervals: 95 %; Wilson score interval for rates, Student-t for means.
+- intervals: 95 %; the Wilson score interval for rates (shares of episodes), a seeded
+  percentile bootstrap for means. Both stay inside the metric's range (a rate in
+  [0, 1]; a bootstrap mean between the smallest and largest episode value, so route
+  completion stays in [0, 1] and TTC >= 0), which a Student-t interval does not.
 """
 
 from __future__ import annotations
 
 import math
+import statistics
 from typing import Callable, Sequence
 
 import numpy as np
-from scipy import stats
 
 from coopdrive.environment.episodes import PolicyTeam
 from coopdrive.environment.parallel import CoopDriveEnv
@@ -36,6 +39,8 @@ from coopdrive.sim.config import STEP_DT_S
 from coopdrive.sim.ego import ARRIVED_MARGIN_M
 
 CONFIDENCE = 0.95  # [1] level of every interval
+BOOTSTRAP_RESAMPLES = 2000  # resamples of each bootstrap interval (percentile ends stable to ~0.01 sd)
+BOOTSTRAP_SEED = 0  # seed of the resampling: the same records give the same interval
 JERK_LIMIT = 8.37  # [m/s^3] NAVSIM comfort bound on |jerk|
 LAT_ACCEL_LIMIT = 4.89  # [m/s^2] NAVSIM comfort bound on |lateral acceleration|
 RATES = ("collision", "at_fault", "off_road", "arrived")
@@ -47,7 +52,8 @@ CONVENTIONS = {
     "comfort": f"mean |jerk| m/s^3 and |a_lat| m/s^2 per step; violation = share of steps over {JERK_LIMIT} / {LAT_ACCEL_LIMIT}",
     "min_ttc_s": f"constant-velocity TTC, capped at {TTC_HORIZON_S:g} s",
     "bytes_per_s": "SDSM + MAP UPER bytes on the air per RSU per second, MessageFrame included, no security envelope",
-    "interval": "95 %: Wilson score for rates, Student-t for means",
+    "interval": f"95 %: Wilson score for rates, percentile bootstrap for means "
+                f"({BOOTSTRAP_RESAMPLES} resamples, seed {BOOTSTRAP_SEED}); both stay inside the metric's range",
 }
 
 
@@ -55,28 +61,42 @@ def wilson(k: int, n: int, confidence: float = CONFIDENCE) -> tuple[float, float
     """Wilson score interval of a rate k/n (both ends in [0, 1]); (0, 1) when n = 0."""
     if n == 0:
         return 0.0, 1.0
-    z = float(stats.norm.ppf(0.5 + confidence / 2))
+    z = statistics.NormalDist().inv_cdf(0.5 + confidence / 2)
     p = k / n
     centre = (p + z * z / (2 * n)) / (1 + z * z / n)
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return max(0.0, centre - half), min(1.0, centre + half)
+    # at k = 0 (k = n) the end is 0 (1) exactly; rounding alone would leave 1e-17 there
+    return (0.0 if k == 0 else max(0.0, centre - half)), (1.0 if k == n else min(1.0, centre + half))
 
 
-def t_interval(x: Sequence[float], confidence: float = CONFIDENCE) -> tuple[float, float, float]:
-    """(mean, low, high) Student-t interval of the mean; the interval is the mean itself
-    for one sample and when all samples are equal."""
+def bootstrap_interval(x: Sequence[float], confidence: float = CONFIDENCE, resamples: int = BOOTSTRAP_RESAMPLES,
+                       seed: int = BOOTSTRAP_SEED) -> tuple[float, float, float]:
+    """(mean, low, high): the percentile bootstrap interval of the mean of ``x``.
+
+    Each resample's mean lies between ``min(x)`` and ``max(x)``, so the interval never
+    leaves the range the values can take. The draws come from a generator seeded with
+    ``seed``: the same values give the same interval. One sample, or all samples
+    equal, give the mean itself; no samples give NaN.
+    """
     a = np.asarray(x, dtype=np.float64)
     if a.size == 0:
         return math.nan, math.nan, math.nan
     m = float(a.mean())
-    if a.size < 2 or float(a.std()) == 0.0:
+    if a.size < 2 or float(a.min()) == float(a.max()):
         return m, m, m
-    half = float(stats.t.ppf(0.5 + confidence / 2, a.size - 1) * a.std(ddof=1) / math.sqrt(a.size))
-    return m, m - half, m + half
+    rng = np.random.default_rng(seed)
+    means = np.empty(resamples)
+    chunk = max(1, 2**20 // a.size)  # resamples per draw: about a million indices at a time
+    for start in range(0, resamples, chunk):
+        stop = min(start + chunk, resamples)
+        means[start:stop] = a[rng.integers(0, a.size, size=(stop - start, a.size))].mean(axis=1)
+    low, high = np.quantile(means, [(1 - confidence) / 2, (1 + confidence) / 2])
+    # the resample means are means of values in [min, max]; clip only float rounding
+    return m, float(max(low, a.min())), float(min(high, a.max()))
 
 
 def summarize(records: list[dict], rsu_names: Sequence[str], means: Sequence[str] = MEANS) -> dict:
-    """Rates (with Wilson intervals) and ``means`` (with t intervals) over episode records."""
+    """Rates (with Wilson intervals) and ``means`` (with bootstrap intervals) over episode records."""
     n = len(records)
     out: dict = {"episodes": n}
     for key in RATES:
@@ -84,12 +104,14 @@ def summarize(records: list[dict], rsu_names: Sequence[str], means: Sequence[str
         lo, hi = wilson(k, n)
         out[key] = {"rate": k / n if n else math.nan, "count": k, "low": lo, "high": hi}
     for key in means:
-        m, lo, hi = t_interval([r[key] for r in records])
+        m, lo, hi = bootstrap_interval([r[key] for r in records])
         out[key] = {"mean": m, "low": lo, "high": hi}
     out["bytes_per_s"] = {}
     for name in rsu_names:
-        m, lo, hi = t_interval([r["bytes_per_s"][name] for r in records])
+        m, lo, hi = bootstrap_interval([r["bytes_per_s"][name] for r in records])
         out["bytes_per_s"][name] = {"mean": m, "low": lo, "high": hi}
+    out["interval"] = {"confidence": CONFIDENCE, "rates": "wilson", "means": "bootstrap-percentile",
+                       "resamples": BOOTSTRAP_RESAMPLES, "seed": BOOTSTRAP_SEED}
     return out
 
 

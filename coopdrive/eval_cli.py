@@ -93,6 +93,7 @@ def format_table(rows: list[dict]) -> str:
     seeds = f"seeds {first['seeds']['first']}..{first['seeds']['first'] + first['seeds']['count'] - 1}"
     out = [f"{first['scenario']}: {first['episodes']} episodes per row, {seeds}"
            + (f", --set {' '.join(first['overrides'])}" if first["overrides"] else ""),
+           f"value [low, high]: 95 % interval, Wilson score for rates (%), percentile bootstrap for means",
            line(COLUMNS), line(["-" * w for w in widths]), *(line(b) for b in body), ""]
     out += [f"  {k}: {v}" for k, v in CONVENTIONS.items()]
     return "\n".join(out)

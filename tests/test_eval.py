@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from coopdrive import eval_cli
-from coopdrive.eval import evaluate, t_interval, wilson
+from coopdrive.eval import CONVENTIONS, bootstrap_interval, evaluate, summarize, wilson
 
 
 @pytest.fixture(scope="module")
@@ -42,13 +42,61 @@ def test_same_seed_same_records(two_episodes):
     assert again["records"][0] == two_episodes["records"][0]
 
 
-def test_wilson_and_t_intervals():
+def test_wilson_known_cases():
     lo, hi = wilson(0, 10)
     assert lo == 0.0 and hi == pytest.approx(0.2775, abs=1e-3)
     lo, hi = wilson(5, 10)
     assert (lo, hi) == (pytest.approx(0.2366, abs=1e-3), pytest.approx(0.7634, abs=1e-3))
-    m, lo, hi = t_interval([1.0, 2.0, 3.0])
-    assert m == 2.0 and hi - m == pytest.approx(4.303 * 1.0 / np.sqrt(3), rel=1e-3)
+    lo, hi = wilson(10, 10)
+    assert lo == pytest.approx(0.7225, abs=1e-3) and hi == 1.0
+    assert wilson(0, 0) == (0.0, 1.0)
+
+
+def test_bootstrap_stays_inside_the_range_where_a_t_interval_leaves_it():
+    # 19 episodes complete the route and one stops at 20 %: mean 0.96, and a Student-t
+    # interval reaches 1.04; the share cannot exceed 1
+    completion = [1.0] * 19 + [0.2]
+    m, lo, hi = bootstrap_interval(completion)
+    assert m == pytest.approx(0.96) and 0.0 <= lo < m < hi <= 1.0
+    # TTC: most episodes meet someone at 0 s, two never do (capped at 5 s): t goes below 0
+    ttc = [0.0] * 18 + [5.0, 5.0]
+    m, lo, hi = bootstrap_interval(ttc)
+    assert m == pytest.approx(0.5) and 0.0 <= lo < m < hi <= 5.0
+
+
+def test_bootstrap_known_cases():
+    # {0, 1} data: a resample mean is Binomial(10, 0.5) / 10, whose 2.5 % and 97.5 %
+    # quantiles are 0.2 and 0.8
+    m, lo, hi = bootstrap_interval([0.0, 1.0] * 5)
+    assert (m, lo, hi) == (0.5, pytest.approx(0.2), pytest.approx(0.8))
+    # many roughly normal values: close to mean +- 1.96 sd / sqrt(n)
+    x = np.random.default_rng(3).normal(10.0, 2.0, 400)
+    m, lo, hi = bootstrap_interval(x)
+    half = 1.96 * x.std(ddof=1) / np.sqrt(x.size)
+    assert (hi - lo) / 2 == pytest.approx(half, rel=0.1) and lo < m < hi
+    # degenerate samples: the mean itself, or NaN without data
+    assert bootstrap_interval([3.0]) == (3.0, 3.0, 3.0)
+    assert bootstrap_interval([0.7, 0.7, 0.7]) == pytest.approx((0.7, 0.7, 0.7), abs=1e-12)
+    assert all(np.isnan(v) for v in bootstrap_interval([]))
+
+
+def test_bootstrap_is_seeded():
+    x = np.random.default_rng(0).uniform(0.0, 1.0, 30)
+    assert bootstrap_interval(x) == bootstrap_interval(list(x))
+    assert bootstrap_interval(x, seed=1) != bootstrap_interval(x, seed=2)
+
+
+def test_summary_names_its_intervals_and_keeps_them_in_range():
+    records = [{"collision": k == 0, "at_fault": False, "off_road": False, "arrived": k > 0,
+                "route_completion": 1.0 if k else 0.1, "min_ttc_s": 0.0 if k else 5.0,
+                "bytes_per_s": {"rsu_0": 100.0 * k}} for k in range(8)]
+    s = summarize(records, ["rsu_0"], means=("route_completion", "min_ttc_s"))
+    assert s["interval"] == {"confidence": 0.95, "rates": "wilson", "means": "bootstrap-percentile",
+                             "resamples": 2000, "seed": 0}
+    assert 0.0 <= s["route_completion"]["low"] <= s["route_completion"]["high"] <= 1.0
+    assert s["min_ttc_s"]["low"] >= 0.0
+    assert s["collision"]["count"] == 1 and s["arrived"]["count"] == 7
+    assert "bootstrap" in CONVENTIONS["interval"] and "Wilson" in CONVENTIONS["interval"]
 
 
 def _cli(argv):
@@ -65,17 +113,22 @@ def test_cli_json_last_line_parses_and_gif_is_written(tmp_path, capsys):
     out = capsys.readouterr().out.strip().splitlines()
     assert code == 0
     doc = json.loads(out[-1])
-    assert [(r["ego"], r["rsu"]) for r in doc["rows"]] == [("constant-velocity", "none"), ("idm-v2x", "none")]
+    assert doc["command"] == "eval"
+    assert [(r["ego"], r["rsu"]) for r in doc["rows"]] == [("constant-velocity", "rsu-none"), ("idm-v2x", "rsu-none")]
+    assert all(r["interval"]["means"] == "bootstrap-percentile" for r in doc["rows"])
     assert any(line.startswith("constant-velocity") for line in out)  # the table
+    assert any("percentile bootstrap" in line for line in out[:3])  # named in the table's header
     frames = imageio.mimread(gif)
     assert len(frames) == 4  # reset + 3 steps
     assert frames[0].shape[0] > frames[0].shape[1]  # top-down view with the camera strip below
 
 
-def test_cli_help_and_bad_preset(capsys):
+def test_cli_help_names_the_intervals_and_a_bad_preset_names_its_flag(capsys):
     with pytest.raises(SystemExit) as e:
         _cli(["eval", "--help"])
     assert e.value.code == 0
-    assert "--render" in capsys.readouterr().out
-    with pytest.raises(Exception, match="no agents preset"):
+    assert "--render" in (help_text := capsys.readouterr().out) and "bootstrap" in help_text
+    with pytest.raises(SystemExit) as e:
         _cli(["eval", "--ego", "no-such-ego", "--episodes", "1", "--no-progress"])
+    assert e.value.code == 2
+    assert "--ego: no agent named 'no-such-ego'" in capsys.readouterr().err
