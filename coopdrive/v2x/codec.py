@@ -7,9 +7,11 @@ not import asn1tools.
 Values are asn1tools' Python form of the J2735 members (raw integers, enumeration
 names); :mod:`coopdrive.v2x.sdsm` and friends convert them to SI objects.
 
-- Before encoding, :func:`validate` checks every type, range and size and names the
-  field of the first bad value; so asn1tools never sees a value it would wrap.
-- After decoding, the same check runs on the decoded value (UPER is not
+- Before encoding, :func:`validate` checks every type and member (the project's
+  :class:`~coopdrive.v2x.schema.Schema`) and every range and size (asn1tools' own
+  constraints checker), and names the field of the first bad value; so asn1tools never
+  sees a value it would wrap.
+- After decoding, the same checks run on the decoded value (UPER is not
   self-describing: wrong bytes can decode "successfully"), unknown extension values are
   rejected, and a frame must not carry trailing bytes.
 - Every failure is a :class:`~coopdrive.v2x.errors.V2XError`; nothing else escapes.
@@ -98,10 +100,53 @@ def jer() -> asn1tools.compiler.Specification:
 
 def validate(kind: str, value: Any) -> int:
     """Check ``value`` as message ``kind``; return its UPER payload size in bits."""
-    bits = schema().check(kind_of(kind).type_name, value)
+    k = kind_of(kind)
+    bits = schema().check(k.type_name, value)  # types and members first: the constraints check assumes them
+    check_constraints(k.type_name, value)
     if bits is None:  # extension additions present: measure by encoding
-        bits = 8 * len(uper().encode(kind_of(kind).type_name, value))
+        bits = 8 * len(uper().encode(k.type_name, value))
     return bits
+
+
+def check_constraints(type_name: str, value: Any) -> None:
+    """asn1tools' own check of every range, SIZE and alphabet in ``value`` (whose types
+    the schema has checked); a violation is a :class:`V2XValueError` naming the field."""
+    import asn1tools
+
+    try:
+        uper().types[type_name].check_constraints(value)
+    except asn1tools.ConstraintsError as e:
+        path = _indexed_path(value, list(reversed(e.location))[1:])
+        reason = e.message.rstrip(".")
+        reason = reason[:1].lower() + reason[1:]
+        raise V2XValueError(f"{path or type_name}: {reason}", path) from None
+
+
+def _indexed_path(value: Any, location: list) -> str:
+    """The field path (``objects[2].detObjCommon.heading``) of a constraints error.
+
+    asn1tools' error names the members from the message down (``location``, its checker
+    objects below the message type) but not which list item failed; the item is found
+    by asking asn1tools' checker of the list's element about each item in turn.
+    """
+    import asn1tools
+
+    path, node = "", value
+    for loc in location:
+        if isinstance(node, tuple):  # CHOICE: (alternative, value)
+            node = node[1]
+        elif isinstance(node, dict):
+            node = node.get(loc.name)
+        path = f"{path}.{loc.name}" if path else loc.name
+        element = getattr(loc, "element_type", None)  # a SEQUENCE OF: which item?
+        if element is not None and isinstance(node, list):
+            for i, item in enumerate(node):
+                try:
+                    element.encode(item)
+                except asn1tools.ConstraintsError:
+                    path, node = f"{path}[{i}]", item
+                    break
+    return path
 
 
 def frame_bytes(payload_bytes: int) -> int:
@@ -199,7 +244,9 @@ def decode(data: bytes, kind: str | None = None) -> tuple[str, dict[str, Any]]:
 
 def _check_decoded(k: MessageKind, value: Any) -> int | None:
     try:
-        return schema().check(k.type_name, value)
+        bits = schema().check(k.type_name, value)
+        check_constraints(k.type_name, value)
+        return bits
     except V2XValueError as e:
         raise V2XDecodeError(f"{k.title}: decoded value is invalid: {e}", e.path) from None
 
@@ -260,6 +307,7 @@ def from_json(text: str | bytes, kind: str | None = None) -> tuple[str, dict[str
         raise V2XDecodeError(f"{found.title}: JSON does not match {found.type_name} ({_reason(e)})") from None
     try:
         schema().check(found.type_name, value)
+        check_constraints(found.type_name, value)
     except V2XValueError as e:
         raise V2XDecodeError(f"{found.title}: {e}", e.path) from None
     return found.name, value

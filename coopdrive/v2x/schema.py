@@ -1,14 +1,20 @@
-"""The project's ASN.1 modules as data: where they are, and a checker that validates a
-value against them and measures its exact UPER size.
+"""The project's ASN.1 modules as data: where they are, the one parse of them, and the
+exact UPER bit counter the channel's packer fills a byte budget with.
 
-asn1tools compiles the modules for encoding, but neither checks Python types nor (by
-default) ranges, and UPER is not self-describing, so decoded values need range checks
-too. :class:`Schema` walks a value (in asn1tools' representation: SEQUENCE -> dict,
-SEQUENCE OF -> list, CHOICE -> ``(name, value)``, ENUMERATED -> name, OCTET STRING ->
-bytes, BIT STRING -> ``(bytes, number_of_bits)``) against the parsed modules and raises
-:class:`~coopdrive.v2x.errors.V2XValueError` naming the field path of the first bad
-value. The same walk returns the number of bits of the value's UPER encoding
-(X.691 unaligned), which the channel's packer uses to fill a byte budget exactly.
+Validation is split between two checkers, each doing what the other does not:
+
+- asn1tools' own constraints checker (``check_constraints``, run by
+  :mod:`coopdrive.v2x.codec` before encoding and after decoding) checks every value
+  range, SIZE and permitted alphabet;
+- :class:`Schema` walks a value (in asn1tools' representation: SEQUENCE -> dict,
+  SEQUENCE OF -> list, CHOICE -> ``(name, value)``, ENUMERATED -> name, OCTET STRING ->
+  bytes, BIT STRING -> ``(bytes, number_of_bits)``) for what asn1tools leaves to chance:
+  Python types (``True`` is not an INTEGER, ``"7"`` is not one either), missing and
+  unknown members, enumeration and alternative names, and the extension values a
+  decoder could not name. It raises :class:`~coopdrive.v2x.errors.V2XValueError`
+  naming the field path (with list indices) of the first bad value, and returns the
+  number of bits of the value's UPER encoding (X.691 unaligned). For a value outside a
+  range or size the count is meaningless; the constraints check rejects that value.
 """
 
 from __future__ import annotations
@@ -146,10 +152,6 @@ def _add(a: int | None, b: int | None) -> int | None:
     return None if a is None or b is None else a + b
 
 
-def _range_text(lo: int | None, hi: int | None) -> str:
-    return f"{'MIN' if lo is None else lo}..{'MAX' if hi is None else hi}"
-
-
 def _where(path: str, name: str) -> str:
     return path or name
 
@@ -180,8 +182,6 @@ class _Integer(_Node):
         if isinstance(value, bool) or not isinstance(value, int):
             raise self.fail(path, f": expected an integer, got {type(value).__name__} {value!r}")
         in_root = (self.lo is None or value >= self.lo) and (self.hi is None or value <= self.hi)
-        if not in_root and not self.ext:
-            raise self.fail(path, f"={value} out of {_range_text(self.lo, self.hi)}")
         prefix = 1 if self.ext else 0
         if in_root and self.root_bits is not None:
             return prefix + self.root_bits
@@ -238,8 +238,6 @@ class _Octets(_Node):
         if self.kind == "IA5String":
             if not isinstance(value, str):
                 raise self.fail(path, f": expected a string, got {type(value).__name__} {value!r}")
-            if any(ord(c) > 127 for c in value):
-                raise self.fail(path, f"={value!r} has characters outside IA5 (ASCII)")
             return len(value)
         ok = (
             isinstance(value, tuple) and len(value) == 2
@@ -253,11 +251,7 @@ class _Octets(_Node):
     def check(self, value: Any, path: str) -> int | None:
         n = self._count(value, path)
         in_root = (self.lo is None or n >= self.lo) and (self.hi is None or n <= self.hi)
-        if not in_root and not self.ext:
-            unit = {"OCTET STRING": "bytes", "BIT STRING": "bits", "IA5String": "characters"}[self.kind]
-            allowed = str(self.lo) if self.lo == self.hi else _range_text(self.lo, self.hi)
-            raise self.fail(path, f" has {n} {unit}; allowed {allowed}")
-        if not in_root:
+        if not in_root:  # an extension size (measured by encoding), or a size the constraints check rejects
             return None
         return _add(_sized_length_bits(n, self.lo, self.hi, self.ext), n * self.unit_bits)
 
@@ -279,8 +273,6 @@ class _SequenceOf(_Node):
             raise self.fail(path, f": expected a list, got {type(value).__name__}")
         n = len(value)
         in_root = (self.lo is None or n >= self.lo) and (self.hi is None or n <= self.hi)
-        if not in_root and not self.ext:
-            raise self.fail(path, f" has {n} items; allowed {_range_text(self.lo, self.hi)}")
         bits = _sized_length_bits(n, self.lo, self.hi, self.ext) if in_root else None
         where = _where(path, self.name)
         for i, item in enumerate(value):
@@ -374,11 +366,12 @@ class Schema:
         return node
 
     def check(self, type_name: str, value: Any) -> int | None:
-        """Validate ``value`` as ``type_name``; return its UPER size in bits.
+        """Check the types and members of ``value`` as ``type_name``; return its UPER size in bits.
 
-        Raises :class:`V2XValueError` naming the path of the first bad value. The size is
-        exact for values without extension additions (all values this project writes);
-        None otherwise.
+        Raises :class:`V2XValueError` naming the path of the first bad value. Ranges and
+        sizes are asn1tools' to check (:func:`coopdrive.v2x.codec.validate` runs both).
+        The size is exact for values within their constraints and without extension
+        additions (all values this project writes); None for extension additions.
         """
         return self.node(type_name).check(value, "")
 

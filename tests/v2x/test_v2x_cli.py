@@ -87,7 +87,7 @@ def test_encode_rejects_out_of_range_json_naming_the_field(capsys, tmp_path, sds
     path.write_text(out.replace('"speed":2100', '"speed":9000'))
     code, out, err = run(["sdsm", "encode", str(path)], capsys)
     assert code == 2
-    assert err == "error: SDSM: objects[0].detObjCommon.speed=9000 out of 0..8191\n"
+    assert err == "error: SDSM: objects[0].detObjCommon.speed: expected an integer between 0 and 8191, but got 9000\n"
 
 
 def test_sdsm_size_reports_every_content_level(capsys):

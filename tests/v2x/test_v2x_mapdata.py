@@ -80,7 +80,7 @@ def test_lane_errors_name_the_field():
         map_to_j2735(m)
     lane = MapLane(lane_id=300, nodes_m=((0.0, 0.0), (1.0, 0.0)))
     m = MapMessage(1, (MapIntersection(1, 1, 42.0, -83.0, (lane,)),))
-    with pytest.raises(V2XValueError, match=r"^intersections\[0\]\.laneSet\[0\]\.laneID=300 out of 0\.\.255$"):
+    with pytest.raises(V2XValueError, match=r"^intersections\[0\]\.laneSet\[0\]\.laneID: expected an integer between 0 and 255, but got 300$"):
         encode_map(m)
 
 

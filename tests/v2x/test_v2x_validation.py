@@ -13,7 +13,7 @@ from coopdrive.v2x import codec
 from coopdrive.v2x.errors import V2XDecodeError, V2XError, V2XValueError
 from coopdrive.v2x.messages import DetectedObject, ObjectClass
 from coopdrive.v2x.samples import sample_sdsm
-from coopdrive.v2x.schema import module_paths
+from coopdrive.v2x.schema import module_paths, schema
 from coopdrive.v2x.sdsm import Sdsm, encode_sdsm, sdsm_to_j2735
 
 
@@ -30,15 +30,25 @@ def raises(v, message: str, kind: str = "sdsm"):
 
 def test_out_of_range_integer_names_the_path(value):
     value["objects"][3]["detObjCommon"]["speed"] = 9000
-    e = raises(value, "objects[3].detObjCommon.speed=9000 out of 0..8191")
+    e = raises(value, "objects[3].detObjCommon.speed: expected an integer between 0 and 8191, but got 9000")
     assert e.path == "objects[3].detObjCommon.speed"
+
+
+def test_ranges_are_checked_by_asn1tools_and_types_by_the_schema(value):
+    # the schema's walk counts bits and checks types; the range is asn1tools' check
+    value["objects"][2]["detObjOptData"][1]["height"] = 900
+    assert isinstance(schema().check("SensorDataSharingMessage", value), int)
+    e = raises(value, "objects[2].detObjOptData.detVeh.height: expected an integer between 0 and 127, but got 900")
+    assert e.path == "objects[2].detObjOptData.detVeh.height"
+    value["objects"][2]["detObjOptData"][1]["height"] = True  # an int to asn1tools, not to the schema
+    raises(value, "objects[2].detObjOptData.detVeh.height: expected an integer, got bool True")
 
 
 def test_list_sizes(value):
     value["objects"] = value["objects"] * 75  # 300
-    raises(value, "objects has 300 items; allowed 1..256")
+    raises(value, "objects: expected a list of between 1 and 256 elements, but got 300")
     value["objects"] = []
-    raises(value, "objects has 0 items; allowed 1..256")
+    raises(value, "objects: expected a list of between 1 and 256 elements, but got 0")
 
 
 def test_wrong_types(value):
@@ -59,7 +69,7 @@ def test_wrong_types(value):
 
 def test_sizes_of_strings(value):
     value["sourceID"] = b"RSU"
-    raises(value, "sourceID has 3 bytes; allowed 4")
+    raises(value, "sourceID: expected between 4 and 4 bytes, but got 3")
 
 
 def test_missing_and_unknown_members(value):
@@ -122,7 +132,8 @@ def test_decoded_values_are_range_checked(value):
     payload = wide.encode("SensorDataSharingMessage", value)
     frame = codec.wrap("sdsm", payload)
     with pytest.raises(V2XDecodeError, match=re.escape(
-            "SDSM: decoded value is invalid: objects[2].detObjCommon.heading=30000 out of 0..28800")):
+            "SDSM: decoded value is invalid: objects[2].detObjCommon.heading: "
+            "expected an integer between 0 and 28800, but got 30000")):
         codec.decode(frame)
 
 
@@ -157,7 +168,7 @@ def test_wrong_message_id_and_trailing_bytes(sdsm_vectors, map_vector):
 def test_json_input_is_validated(sdsm_vectors):
     kind, value = codec.decode(sdsm_vectors[0])
     text = codec.to_json(kind, value).replace('"speed":2100', '"speed":9000')
-    with pytest.raises(V2XDecodeError, match=re.escape("SDSM: objects[0].detObjCommon.speed=9000 out of 0..8191")):
+    with pytest.raises(V2XDecodeError, match=re.escape("SDSM: objects[0].detObjCommon.speed: expected an integer between 0 and 8191, but got 9000")):
         codec.from_json(text)
     with pytest.raises(V2XDecodeError, match=r"^JSON: not valid JSON"):
         codec.from_json("{")
