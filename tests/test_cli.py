@@ -88,7 +88,13 @@ def test_the_same_names_everywhere():
     (["sdsm", "size", "--objects", "0"], "error: --objects: got '0', expected an integer in 1..256"),
     (["bsm", "size", "--rate", "-1"], "error: --rate: got '-1', expected a number > 0 and <= 100"),
     (["map", "size", "--lanes", "256"], "error: --lanes: got '256', expected an integer in 1..255"),
+    (["collect", "--scenario", "intersection-occluded", "--rsu", "telepathy", "--episodes", "1", "--out", "x"],
+     "error: --rsu: no agent named 'telepathy'; available: "),
+    (["collect", "--scenario", "atlantis", "--episodes", "1", "--out", "x"],
+     "error: --scenario: no episode source is registered for scenario='atlantis'"),
     (["logs", "info"], "error: the following arguments are required: dir"),
+    (["logs"], "error: the following arguments are required: {info,verify}"),
+    (["logs", "info", "/no/such/log"], "error: log folder '/no/such/log' does not exist"),
     (["no-such-command"], "error: COMMAND: invalid choice: 'no-such-command'"),
 ])
 def test_every_bad_value_is_one_error_line_naming_its_flag(argv, message, capsys):

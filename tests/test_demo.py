@@ -15,6 +15,7 @@ def test_demo_writes_table_plot_gif_and_json(tmp_path):
         capture_output=True, text=True, check=True, timeout=600,
     )
     report = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert report["command"] == "demo"
     labels = [row["label"] for row in report["rows"]]
     assert labels == ["no V2X", "risk, 1408 B/s", "all, 1408 B/s", "all, 300 B/s", "expert (privileged)"]
     assert report["rows"][0]["bytes_per_s"]["rsu_0"]["mean"] == 0  # "no V2X" sends nothing

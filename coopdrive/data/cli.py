@@ -53,7 +53,7 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
 
     logs = subparsers.add_parser("logs", help="inspect and check Parquet logs",
                                  description="Inspect (info) or check (verify) a log folder written by collect.")
-    sub = logs.add_subparsers(dest="logs_command", metavar="SUBCOMMAND")
+    sub = logs.add_subparsers(dest="logs_command", metavar="{info,verify}", required=True)
     info = sub.add_parser("info", help="counts, size, per-scenario breakdown and a sample row",
                           description="Print episode and sample counts, size on disk, the per-scenario "
                           "breakdown, feature caches and one sample row of a log.")
@@ -68,7 +68,6 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     verify.add_argument("--quick", action="store_true", help="size and sha256 only (do not parse)")
     verify.add_argument("--json", action="store_true", help="end with one JSON object of the result")
     verify.set_defaults(func=_verify)
-    logs.set_defaults(func=_logs_help, logs_parser=logs)
 
 
 def add_dataset_arguments(parser: argparse.ArgumentParser) -> None:
@@ -103,29 +102,38 @@ def dataset_kwargs(args: argparse.Namespace) -> dict:
             "seed": args.replay_seed}
 
 
-def _logs_help(args: argparse.Namespace) -> int:
-    args.logs_parser.print_help(sys.stderr)
-    return 2
+def _agent_names(args: argparse.Namespace) -> tuple[str, str]:
+    """``--ego`` and ``--rsu`` by their presets' one names (``risk`` -> ``rsu-risk``), so a
+    log records the same name whichever the user typed.
 
-
-def _agent_name(text: str) -> str:
-    """The one name of an agent preset (``risk`` -> ``rsu-risk``), so a log records the
-    same name whichever the user typed; names no preset knows go to the source as given."""
-    from coopdrive.config import ConfigError
+    A name no preset knows is an error naming its flag when the scenario is one of the
+    simulator's (its episode source reads agent presets); for any other scenario it
+    goes to the registered source as given.
+    """
+    from coopdrive.cli_args import ArgumentValueError
+    from coopdrive.config import ConfigError, preset_names
     from coopdrive.policies.registry import agent_preset
 
-    try:
-        return agent_preset(text)
-    except ConfigError:
-        return text
+    simulated = args.scenario in preset_names("envs") or args.scenario.endswith(".toml")
+    names = []
+    for flag, name in (("--ego", args.ego), ("--rsu", args.rsu)):
+        try:
+            names.append(agent_preset(name))
+        except ConfigError as e:
+            if simulated:
+                raise ArgumentValueError(flag, str(e)) from None
+            names.append(name)
+    return names[0], names[1]
 
 
 def _collect(args: argparse.Namespace) -> int:
     from coopdrive.data.collect import collect
     from coopdrive.data.sources import get_source, plan_specs
 
-    args.ego, args.rsu = _agent_name(args.ego), _agent_name(args.rsu)
+    from coopdrive.data.sources import SourceNotFound
+
     try:
+        args.ego, args.rsu = _agent_names(args)
         resolved = get_source(args.scenario, args.ego, args.rsu)
         specs = plan_specs(args.scenario, resolved.config, args.episodes, args.seed)
         request = {"scenario": args.scenario, "ego": args.ego, "rsu": args.rsu, "base_seed": args.seed,
@@ -137,6 +145,8 @@ def _collect(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         print(f"interrupted; rerun the same command to resume into {args.out}", file=sys.stderr)
         return 130
+    except SourceNotFound as e:
+        return _fail(f"--scenario: {e}")
     except (ValueError, OSError) as e:
         return _fail(str(e).splitlines()[0] if str(e) else type(e).__name__)
     print(f"collected {result.episodes_run} episodes ({result.episodes_skipped} already in the log), "

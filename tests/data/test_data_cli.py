@@ -72,7 +72,7 @@ def test_unregistered_combination_is_a_one_line_error(tmp_path, capsys):
                          str(tmp_path / "x")], capsys)
     lines = err.strip().splitlines()
     assert code == 2 and len(lines) == 1
-    assert lines[0].startswith("error: no episode source is registered for scenario='intersection', "
+    assert lines[0].startswith("error: --scenario: no episode source is registered for scenario='intersection', "
                                "ego='expert', rsu='rsu-none'")
     assert not (tmp_path / "x").exists()
 
@@ -92,8 +92,9 @@ def test_bad_arguments_exit_2(capsys):
         with pytest.raises(SystemExit) as e:
             _parser().parse_args(argv)
         assert e.value.code == 2
-    args = _parser().parse_args(["logs"])
-    assert args.func(args) == 2
+    with pytest.raises(SystemExit) as e:
+        _parser().parse_args(["logs"])
+    assert e.value.code == 2
 
 
 def test_help_texts(capsys):
