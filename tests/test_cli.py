@@ -119,3 +119,26 @@ def test_the_top_level_parser_imports_nothing_heavy():
             "'scipy', 'matplotlib', 'pandas', 'coopdrive.environment', 'coopdrive.eval') if m in sys.modules))")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert done.stdout.strip() == ""
+
+
+@pytest.mark.parametrize("argv, command", [
+    (["scenarios", "--json"], "scenarios"),
+    (["agents", "--json"], "agents"),
+    (["sdsm", "size", "--objects", "4", "--json"], "sdsm size"),
+    (["bsm", "size", "--json"], "bsm size"),
+    (["map", "size", "--lanes", "4", "--json"], "map size"),
+])
+def test_json_shape_a_table_is_rows_of_the_same_keys(argv, command, capsys):
+    # docs/cli.md: the last line is one object naming its command; a table is `rows`
+    code, out, _ = run(argv, capsys)
+    doc = last_json(out)
+    assert code == 0 and doc["command"] == command
+    rows = doc["rows"]
+    assert rows and all(isinstance(r, dict) and r.keys() == rows[0].keys() for r in rows)
+    assert not any(isinstance(v, list) and v and isinstance(v[0], dict) for k, v in doc.items() if k != "rows")
+
+
+def test_json_shape_of_a_single_result_has_no_rows(capsys, tmp_path):
+    code, out, _ = run(["agents", "--show", "expert", "--json"], capsys)
+    doc = last_json(out)
+    assert code == 0 and doc["command"] == "agents" and "rows" not in doc and doc["name"] == "expert"
