@@ -9,7 +9,10 @@ several flags at once (or a file's content) raise :class:`ArgumentValueError`, w
 the commands' ``main`` prints the same way.
 
 This module imports only the standard library and :mod:`coopdrive.config`, so the
-top-level parser stays cheap (``coopdrive --help`` must answer at once).
+top-level parser stays cheap (``coopdrive --help`` must answer at once) and every
+layer's commands (``coopdrive.v2x.cli``, ``coopdrive.data.cli``) can use it. Agent names
+are checked by the commands that take them, through
+:func:`coopdrive.policies.registry.agent_preset`.
 """
 
 from __future__ import annotations
@@ -130,25 +133,6 @@ def scenario(text: str) -> str:
     except ConfigError as e:
         raise argparse.ArgumentTypeError(str(e)) from None
     return text
-
-
-def agent(text: str) -> str:
-    """An argparse ``type``: an agent preset by name, short name (``risk`` for
-    ``rsu-risk``) or TOML path; returns the preset's one name (``rsu-risk``)."""
-    from coopdrive.policies.registry import agent_preset  # imports the policies: only when used
-
-    try:
-        return agent_preset(text)
-    except ConfigError as e:
-        raise argparse.ArgumentTypeError(str(e)) from None
-
-
-def agents(text: str) -> list[str]:
-    """An argparse ``type``: comma-separated agent presets, each as :func:`agent`."""
-    items = [s.strip() for s in text.split(",") if s.strip()]
-    if not items:
-        raise _fail(text, "one or more agent presets, comma-separated")
-    return [agent(item) for item in items]
 
 
 AGENT_HELP = "agent preset: a name from `coopdrive agents`, an RSU preset's short name (risk = rsu-risk), or a .toml path"

@@ -14,7 +14,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from coopdrive.cli_args import AGENT_HELP, SCENARIO_HELP, ArgumentValueError, agents, integer, scenario
+from coopdrive.cli_args import AGENT_HELP, SCENARIO_HELP, ArgumentValueError, expected, integer, scenario
 
 COLUMNS = ("ego", "rsu", "collision %", "at-fault %", "arrived %", "route compl.", "progress m", "jerk", "a_lat",
            "min TTC s", "B/s per RSU")
@@ -45,6 +45,21 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--no-records", action="store_true", help="leave per-episode records out of --json")
     p.add_argument("--json", action="store_true", help="end with one JSON object")
     p.set_defaults(func=run)
+
+
+def agents(text: str) -> list[str]:
+    """An argparse ``type``: comma-separated agent presets, each by name, short name
+    (``risk`` for ``rsu-risk``) or TOML path; returns their one names (``rsu-risk``)."""
+    from coopdrive.config import ConfigError
+    from coopdrive.policies.registry import agent_preset  # imports the policies: only for eval
+
+    items = [s.strip() for s in text.split(",") if s.strip()]
+    if not items:
+        raise argparse.ArgumentTypeError(expected(text, "one or more agent presets, comma-separated"))
+    try:
+        return [agent_preset(item) for item in items]
+    except ConfigError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
 
 
 def run(args: argparse.Namespace) -> int:

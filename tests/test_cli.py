@@ -56,7 +56,7 @@ def test_show_takes_short_and_full_names(name, capsys):
 
 
 def test_the_same_names_everywhere():
-    from coopdrive.cli_args import agents
+    from coopdrive.eval_cli import agents
     from coopdrive.policies.registry import agent_preset, load_agent_spec
 
     assert agent_preset("risk") == agent_preset("rsu-risk") == "rsu-risk"

@@ -60,15 +60,25 @@ def parsed_modules() -> dict[str, Any]:
     import asn1tools
 
     texts = [p.read_bytes() for p in module_paths()]
-    path = cache_path(texts, asn1tools.__version__)
+    return load_modules(cache_path(texts, asn1tools.__version__))
+
+
+def load_modules(path: Path | None) -> dict[str, Any]:
+    """The parsed modules from the cache file ``path`` if it holds them, else parsed
+    (and written to ``path``, when given). The file records its own name, so a file
+    copied or renamed from another key is parsed again rather than trusted."""
+    import asn1tools
+
     if path is not None:
         try:
-            return ast.literal_eval(path.read_text(encoding="ascii"))
-        except (OSError, ValueError, SyntaxError, MemoryError, RecursionError):
+            cached = ast.literal_eval(path.read_text(encoding="ascii"))
+            if isinstance(cached, dict) and cached.get("key") == path.stem and isinstance(cached.get("modules"), dict):
+                return cached["modules"]
+        except (OSError, ValueError, SyntaxError, MemoryError, RecursionError, UnicodeDecodeError):
             pass  # no cache yet, or a damaged one: parse and rewrite it
     modules = asn1tools.pre_process_dict(asn1tools.parse_files([str(p) for p in module_paths()]))
     if path is not None:
-        _write_cache(path, repr(modules))
+        _write_cache(path, repr({"key": path.stem, "modules": modules}))
     return modules
 
 
@@ -77,13 +87,15 @@ def cache_path(texts: list[bytes], asn1tools_version: str) -> Path | None:
     ``$XDG_CACHE_HOME/coopdrive``, else ``~/.cache/coopdrive``); None without a home."""
     folder = os.environ.get(CACHE_ENV)
     if not folder:
-        base = os.environ.get("XDG_CACHE_HOME") or (os.path.join(os.path.expanduser("~"), ".cache")
-                                                    if os.path.expanduser("~") != "~" else "")
+        base = os.environ.get("XDG_CACHE_HOME")
         if not base:
-            return None
+            home = os.path.expanduser("~")
+            if home == "~":  # no home directory to cache in
+                return None
+            base = os.path.join(home, ".cache")
         folder = os.path.join(base, "coopdrive")
     key = hashlib.sha256(asn1tools_version.encode() + b"\0" + b"\0".join(texts)).hexdigest()[:32]
-    return Path(folder) / f"asn1-parsed-{key}.py"
+    return Path(folder) / f"asn1-parsed-{key}.literal"
 
 
 def _write_cache(path: Path, text: str) -> None:
