@@ -2,7 +2,7 @@
 
 Part 1 (``expert``): the privileged expert over N seeded episodes (default 200, seeds
 0..N-1) on each V2X scenario: collision % and route completion with 95 % intervals
-(Wilson / Student-t), against the targets (collision < 1 %, route completion > 90 %).
+(Wilson / percentile bootstrap), against the targets (collision < 1 %, route completion > 90 %).
 The expert reads only the ground truth, so by default its episodes run on the bare
 world (coopdrive/expert_world.py: the same episodes as the environment, ~15x faster,
 ``--workers`` processes); ``--env`` runs them through the full environment instead.
