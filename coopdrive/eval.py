@@ -39,7 +39,7 @@ from coopdrive.sim.config import STEP_DT_S
 from coopdrive.sim.ego import ARRIVED_MARGIN_M
 
 CONFIDENCE = 0.95  # [1] level of every interval
-BOOTSTRAP_RESAMPLES = 2000  # resamples of each bootstrap interval (percentile ends stable to ~0.01 sd)
+BOOTSTRAP_RESAMPLES = 2000  # resamples per bootstrap interval: each end varies by ~0.06 standard errors
 BOOTSTRAP_SEED = 0  # seed of the resampling: the same records give the same interval
 JERK_LIMIT = 8.37  # [m/s^3] NAVSIM comfort bound on |jerk|
 LAT_ACCEL_LIMIT = 4.89  # [m/s^2] NAVSIM comfort bound on |lateral acceleration|
