@@ -26,9 +26,10 @@ configure()  # import-linter's own settings (its timer), as lint-imports sets th
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["importlinter"]
 
-# Lowest first; modules in parentheses may be absent.
+# Lowest first, as in pyproject.toml.
 LAYERS_LOWEST_FIRST = [
-    {"coopdrive.geometry", "coopdrive.config", "coopdrive.layout", "coopdrive.version", "coopdrive.conventions"},
+    {"coopdrive.geometry", "coopdrive.config", "coopdrive.cli_args", "coopdrive.layout", "coopdrive.version",
+     "coopdrive.conventions"},
     {"coopdrive.sim"},
     {"coopdrive.sensors"},
     {"coopdrive.tracking"},
@@ -37,8 +38,7 @@ LAYERS_LOWEST_FIRST = [
     {"coopdrive.environment"},
     {"coopdrive.policies"},
     {"coopdrive.data"},
-    {"coopdrive.cli", "coopdrive.demo", "coopdrive.eval", "coopdrive.eval_cli", "coopdrive.expert_world",
-     "(coopdrive.rl)"},
+    {"coopdrive.cli", "coopdrive.demo", "coopdrive.eval", "coopdrive.eval_cli", "coopdrive.expert_world"},
 ]
 
 

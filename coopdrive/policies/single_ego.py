@@ -1,7 +1,7 @@
 """A single-ego Gymnasium view of the multi-agent environment, for single-agent libraries.
 
 ``coopdrive.gym_env(scenario, rsu="risk")``: the learner drives ``ego_0``; every RSU is
-driven by the named RSU policy preset (``rsu-<name>`` in ``agents/``, or a path), and
+driven by the named RSU policy preset (``risk`` or ``rsu-risk``, as everywhere, or a path), and
 any other egos by the privileged expert. Observation and action spaces are ego_0's.
 The episode ends when ego_0 terminates or the scenario's time is up.
 """
@@ -28,8 +28,7 @@ class SingleEgoEnv(gymnasium.Env):
                                   overrides=tuple(overrides))
         self.render_mode = render_mode
         self.learner = self.multi.ego_names[0]
-        preset = rsu if rsu.endswith(".toml") or rsu.startswith("rsu-") else f"rsu-{rsu}"
-        self.rsu_policies = {name: make_agent(preset, role="rsu") for name in self.multi.rsu_names}
+        self.rsu_policies = {name: make_agent(rsu, role="rsu") for name in self.multi.rsu_names}
         self.others = {name: make_agent("expert", role="ego") for name in self.multi.ego_names[1:]}
         self.observation_space = self.multi.observation_space(self.learner)
         self.action_space = self.multi.action_space(self.learner)

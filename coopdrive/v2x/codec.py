@@ -1,13 +1,17 @@
 """Encode and decode J2735 MessageFrames carrying an SDSM, a BSM or a MAP, in UPER and
 in JSON (X.697 JER), with validation on both sides.
 
-The modules are compiled by asn1tools once per process (:func:`uper`, :func:`jer`).
+The modules are parsed once per process and compiled by asn1tools from that one parse
+into both codecs (:func:`uper`, :func:`jer`), on first use: importing this module does
+not import asn1tools.
 Values are asn1tools' Python form of the J2735 members (raw integers, enumeration
 names); :mod:`coopdrive.v2x.sdsm` and friends convert them to SI objects.
 
-- Before encoding, :func:`validate` checks every type, range and size and names the
-  field of the first bad value; so asn1tools never sees a value it would wrap.
-- After decoding, the same check runs on the decoded value (UPER is not
+- Before encoding, :func:`validate` checks every type and member (the project's
+  :class:`~coopdrive.v2x.schema.Schema`) and every range and size (asn1tools' own
+  constraints checker), and names the field of the first bad value; so asn1tools never
+  sees a value it would wrap.
+- After decoding, the same checks run on the decoded value (UPER is not
   self-describing: wrong bytes can decode "successfully"), unknown extension values are
   rejected, and a frame must not carry trailing bytes.
 - Every failure is a :class:`~coopdrive.v2x.errors.V2XError`; nothing else escapes.
@@ -23,17 +27,29 @@ import functools
 import json
 import math
 from dataclasses import dataclass
-from typing import Any
-
-import asn1tools
+from typing import TYPE_CHECKING, Any
 
 from coopdrive.v2x.errors import V2XDecodeError, V2XError, V2XValueError
-from coopdrive.v2x.schema import module_paths, schema
+from coopdrive.v2x.schema import parsed_modules, schema
 
-# Low-level exceptions asn1tools (and bitstruct under it) can raise on malformed input;
-# RuntimeError covers its unsupported-feature errors (e.g. huge extension lengths).
-_DECODE_FAILURES = (asn1tools.Error, ValueError, IndexError, KeyError, TypeError,
-                    AttributeError, OverflowError, RuntimeError, UnicodeDecodeError)
+if TYPE_CHECKING:
+    import asn1tools
+
+
+@functools.cache
+def _asn1_error() -> type[Exception]:
+    """asn1tools' base exception (imported with the codecs, not with this module)."""
+    import asn1tools
+
+    return asn1tools.Error
+
+
+@functools.cache
+def _decode_failures() -> tuple[type[BaseException], ...]:
+    """Low-level exceptions asn1tools (and bitstruct under it) can raise on malformed
+    input; RuntimeError covers its unsupported-feature errors (e.g. huge extension lengths)."""
+    return (_asn1_error(), ValueError, IndexError, KeyError, TypeError,
+            AttributeError, OverflowError, RuntimeError, UnicodeDecodeError)
 
 
 @dataclass(frozen=True)
@@ -67,21 +83,28 @@ def kind_of(name: str) -> MessageKind:
 
 @functools.cache
 def uper() -> asn1tools.compiler.Specification:
-    """The project's modules compiled for UPER, once per process."""
-    return asn1tools.compile_files([str(p) for p in module_paths()], "uper")
+    """The project's modules compiled for UPER, once per process, from the one parse."""
+    import asn1tools
+
+    return asn1tools.compile_dict(parsed_modules(), "uper")
 
 
 @functools.cache
 def jer() -> asn1tools.compiler.Specification:
-    """The project's modules compiled for JSON encoding rules (X.697), once per process."""
-    return asn1tools.compile_files([str(p) for p in module_paths()], "jer")
+    """The project's modules compiled for JSON encoding rules (X.697), once per process,
+    from the one parse."""
+    import asn1tools
+
+    return asn1tools.compile_dict(parsed_modules(), "jer")
 
 
 def validate(kind: str, value: Any) -> int:
     """Check ``value`` as message ``kind``; return its UPER payload size in bits."""
-    bits = schema().check(kind_of(kind).type_name, value)
+    k = kind_of(kind)
+    bits = schema().check(k.type_name, value)  # types and members first: the constraints check assumes them
+    check_constraints(k.type_name, value)
     if bits is None:  # extension additions present: measure by encoding
-        bits = 8 * len(uper().encode(kind_of(kind).type_name, value))
+        bits = 8 * len(uper().encode(k.type_name, value))
     return bits
 
 
@@ -92,6 +115,47 @@ def validate(kind: str, value: Any) -> int:
 # field) takes about 8.5 KB.
 MAX_PAYLOAD_BYTES = 16383
 MAX_FRAME_BYTES = 4 + MAX_PAYLOAD_BYTES  # 2 bytes of frame header, 2 of length, the payload
+
+
+def check_constraints(type_name: str, value: Any) -> None:
+    """asn1tools' own check of every range, SIZE and alphabet in ``value`` (whose types
+    the schema has checked); a violation is a :class:`V2XValueError` naming the field."""
+    import asn1tools
+
+    try:
+        uper().types[type_name].check_constraints(value)
+    except asn1tools.ConstraintsError as e:
+        path = _indexed_path(value, list(reversed(e.location))[1:])
+        reason = e.message.rstrip(".")
+        reason = reason[:1].lower() + reason[1:]
+        raise V2XValueError(f"{path or type_name}: {reason}", path) from None
+
+
+def _indexed_path(value: Any, location: list) -> str:
+    """The field path (``objects[2].detObjCommon.heading``) of a constraints error.
+
+    asn1tools' error names the members from the message down (``location``, its checker
+    objects below the message type) but not which list item failed; the item is found
+    by asking asn1tools' checker of the list's element about each item in turn.
+    """
+    import asn1tools
+
+    path, node = "", value
+    for loc in location:
+        if isinstance(node, tuple):  # CHOICE: (alternative, value)
+            node = node[1]
+        elif isinstance(node, dict):
+            node = node.get(loc.name)
+        path = f"{path}.{loc.name}" if path else loc.name
+        element = getattr(loc, "element_type", None)  # a SEQUENCE OF: which item?
+        if element is not None and isinstance(node, list):
+            for i, item in enumerate(node):
+                try:
+                    element.encode(item)
+                except asn1tools.ConstraintsError:
+                    path, node = f"{path}[{i}]", item
+                    break
+    return path
 
 
 def frame_bytes(payload_bytes: int) -> int:
@@ -115,7 +179,7 @@ def encode_payload(kind: str, value: Any) -> bytes:
     validate(kind, value)
     try:
         return uper().encode(k.type_name, value)
-    except asn1tools.Error as e:
+    except _asn1_error() as e:
         raise V2XValueError(f"{k.title}: cannot encode: {e}") from None
 
 
@@ -141,7 +205,7 @@ def unwrap(data: bytes, kind: str | None = None) -> tuple[MessageKind, bytes]:
         raise V2XDecodeError(f"MessageFrame: {len(data)} bytes is too short (a frame has at least 3)")
     try:
         frame = uper().decode("MessageFrame", bytes(data))
-    except _DECODE_FAILURES as e:
+    except _decode_failures() as e:
         raise V2XDecodeError(f"MessageFrame: not a valid UPER frame ({_reason(e)})") from None
     if data[0] & 0x80:
         raise V2XDecodeError("MessageFrame: extension bit set; no J2735 frame uses extensions")
@@ -175,7 +239,7 @@ def decode_payload(kind: str, payload: bytes) -> dict[str, Any]:
                              f"(at most {MAX_PAYLOAD_BYTES})")
     try:
         value = uper().decode(k.type_name, bytes(payload))
-    except _DECODE_FAILURES as e:
+    except _decode_failures() as e:
         raise V2XDecodeError(f"{k.title}: not a valid UPER {k.type_name} ({_reason(e)})") from None
     bits = _check_decoded(k, value)
     if bits is not None and payload_bytes_of(bits) != len(payload):
@@ -194,7 +258,9 @@ def decode(data: bytes, kind: str | None = None) -> tuple[str, dict[str, Any]]:
 
 def _check_decoded(k: MessageKind, value: Any) -> int | None:
     try:
-        return schema().check(k.type_name, value)
+        bits = schema().check(k.type_name, value)
+        check_constraints(k.type_name, value)
+        return bits
     except V2XValueError as e:
         raise V2XDecodeError(f"{k.title}: decoded value is invalid: {e}", e.path) from None
 
@@ -215,7 +281,7 @@ def to_json(kind: str, value: Any, indent: int | None = None) -> str:
     validate(kind, value)
     try:
         body = jer().encode(k.type_name, value)
-    except asn1tools.Error as e:
+    except _asn1_error() as e:
         raise V2XValueError(f"{k.title}: cannot encode as JSON: {e}") from None
     text = '{"messageId":%d,"value":%s}' % (k.message_id, body.decode())
     if indent is None:
@@ -251,10 +317,11 @@ def from_json(text: str | bytes, kind: str | None = None) -> tuple[str, dict[str
         raise V2XDecodeError('JSON: expected {"messageId": ..., "value": {...}}')
     try:
         value = jer().decode(found.type_name, json.dumps(body).encode())
-    except _DECODE_FAILURES as e:
+    except _decode_failures() as e:
         raise V2XDecodeError(f"{found.title}: JSON does not match {found.type_name} ({_reason(e)})") from None
     try:
         schema().check(found.type_name, value)
+        check_constraints(found.type_name, value)
     except V2XValueError as e:
         raise V2XDecodeError(f"{found.title}: {e}", e.path) from None
     return found.name, value

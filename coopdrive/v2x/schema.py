@@ -1,24 +1,31 @@
-"""The project's ASN.1 modules as data: where they are, and a checker that validates a
-value against them and measures its exact UPER size.
+"""The project's ASN.1 modules as data: where they are, the one parse of them, and the
+exact UPER bit counter the channel's packer fills a byte budget with.
 
-asn1tools compiles the modules for encoding, but neither checks Python types nor (by
-default) ranges, and UPER is not self-describing, so decoded values need range checks
-too. :class:`Schema` walks a value (in asn1tools' representation: SEQUENCE -> dict,
-SEQUENCE OF -> list, CHOICE -> ``(name, value)``, ENUMERATED -> name, OCTET STRING ->
-bytes, BIT STRING -> ``(bytes, number_of_bits)``) against the parsed modules and raises
-:class:`~coopdrive.v2x.errors.V2XValueError` naming the field path of the first bad
-value. The same walk returns the number of bits of the value's UPER encoding
-(X.691 unaligned), which the channel's packer uses to fill a byte budget exactly.
+Validation is split between two checkers, each doing what the other does not:
+
+- asn1tools' own constraints checker (``check_constraints``, run by
+  :mod:`coopdrive.v2x.codec` before encoding and after decoding) checks every value
+  range, SIZE and permitted alphabet;
+- :class:`Schema` walks a value (in asn1tools' representation: SEQUENCE -> dict,
+  SEQUENCE OF -> list, CHOICE -> ``(name, value)``, ENUMERATED -> name, OCTET STRING ->
+  bytes, BIT STRING -> ``(bytes, number_of_bits)``) for what asn1tools leaves to chance:
+  Python types (``True`` is not an INTEGER, ``"7"`` is not one either), missing and
+  unknown members, enumeration and alternative names, and the extension values a
+  decoder could not name. It raises :class:`~coopdrive.v2x.errors.V2XValueError`
+  naming the field path (with list indices) of the first bad value, and returns the
+  number of bits of the value's UPER encoding (X.691 unaligned). For a value outside a
+  range or size the count is meaningless; the constraints check rejects that value.
 """
 
 from __future__ import annotations
 
+import ast
 import functools
+import hashlib
+import os
 from importlib import resources
 from pathlib import Path
 from typing import Any
-
-import asn1tools
 
 from coopdrive.v2x.errors import V2XValueError
 
@@ -31,10 +38,75 @@ def module_paths() -> list[Path]:
     return [Path(str(folder.joinpath(name))) for name in MODULE_FILES]
 
 
+CACHE_ENV = "COOPDRIVE_CACHE_DIR"  # overrides where the parsed modules are cached
+
+
 @functools.cache
 def parsed_modules() -> dict[str, Any]:
-    """The modules parsed once per process (asn1tools' dictionary form)."""
-    return asn1tools.parse_files([str(p) for p in module_paths()])
+    """The modules parsed once (asn1tools' dictionary form, pre-processed).
+
+    Parsing is the slow step (asn1tools' pyparsing grammar takes about a second); the
+    UPER and JSON codecs (:func:`coopdrive.v2x.codec.uper`, :func:`~coopdrive.v2x.codec.jer`)
+    and this module's checker are all built from this one dictionary. It is
+    pre-processed here (asn1tools' ``pre_process_dict``, which each compile repeats
+    idempotently) so every user sees the same form whatever order they are built in.
+
+    The result is cached on disk (:func:`cache_path`), keyed by the modules' text and
+    asn1tools' version, as a Python literal read back with ``ast.literal_eval`` (data
+    only, no code runs); a missing, stale or unreadable cache is parsed again, and a
+    cache that cannot be written is skipped. So a fresh process pays the parse once per
+    installation, not once per command.
+    """
+    import asn1tools
+
+    texts = [p.read_bytes() for p in module_paths()]
+    return load_modules(cache_path(texts, asn1tools.__version__))
+
+
+def load_modules(path: Path | None) -> dict[str, Any]:
+    """The parsed modules from the cache file ``path`` if it holds them, else parsed
+    (and written to ``path``, when given). The file records its own name, so a file
+    copied or renamed from another key is parsed again rather than trusted."""
+    import asn1tools
+
+    if path is not None:
+        try:
+            cached = ast.literal_eval(path.read_text(encoding="ascii"))
+            if isinstance(cached, dict) and cached.get("key") == path.stem and isinstance(cached.get("modules"), dict):
+                return cached["modules"]
+        except (OSError, ValueError, SyntaxError, MemoryError, RecursionError, UnicodeDecodeError):
+            pass  # no cache yet, or a damaged one: parse and rewrite it
+    modules = asn1tools.pre_process_dict(asn1tools.parse_files([str(p) for p in module_paths()]))
+    if path is not None:
+        _write_cache(path, repr({"key": path.stem, "modules": modules}))
+    return modules
+
+
+def cache_path(texts: list[bytes], asn1tools_version: str) -> Path | None:
+    """The cache file of the parsed modules (``$COOPDRIVE_CACHE_DIR``, else
+    ``$XDG_CACHE_HOME/coopdrive``, else ``~/.cache/coopdrive``); None without a home."""
+    folder = os.environ.get(CACHE_ENV)
+    if not folder:
+        base = os.environ.get("XDG_CACHE_HOME")
+        if not base:
+            home = os.path.expanduser("~")
+            if home == "~":  # no home directory to cache in
+                return None
+            base = os.path.join(home, ".cache")
+        folder = os.path.join(base, "coopdrive")
+    key = hashlib.sha256(asn1tools_version.encode() + b"\0" + b"\0".join(texts)).hexdigest()[:32]
+    return Path(folder) / f"asn1-parsed-{key}.literal"
+
+
+def _write_cache(path: Path, text: str) -> None:
+    """Write atomically (a rename), so a concurrent reader sees all of it or nothing."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
+        tmp.write_text(text, encoding="ascii")
+        os.replace(tmp, path)
+    except OSError:
+        pass  # a read-only home: every process parses, which is slower but correct
 
 
 @functools.cache
@@ -92,10 +164,6 @@ def _add(a: int | None, b: int | None) -> int | None:
     return None if a is None or b is None else a + b
 
 
-def _range_text(lo: int | None, hi: int | None) -> str:
-    return f"{'MIN' if lo is None else lo}..{'MAX' if hi is None else hi}"
-
-
 def _where(path: str, name: str) -> str:
     return path or name
 
@@ -126,8 +194,6 @@ class _Integer(_Node):
         if isinstance(value, bool) or not isinstance(value, int):
             raise self.fail(path, f": expected an integer, got {type(value).__name__} {value!r}")
         in_root = (self.lo is None or value >= self.lo) and (self.hi is None or value <= self.hi)
-        if not in_root and not self.ext:
-            raise self.fail(path, f"={value} out of {_range_text(self.lo, self.hi)}")
         prefix = 1 if self.ext else 0
         if in_root and self.root_bits is not None:
             return prefix + self.root_bits
@@ -184,8 +250,6 @@ class _Octets(_Node):
         if self.kind == "IA5String":
             if not isinstance(value, str):
                 raise self.fail(path, f": expected a string, got {type(value).__name__} {value!r}")
-            if any(ord(c) > 127 for c in value):
-                raise self.fail(path, f"={value!r} has characters outside IA5 (ASCII)")
             return len(value)
         ok = (
             isinstance(value, tuple) and len(value) == 2
@@ -199,11 +263,7 @@ class _Octets(_Node):
     def check(self, value: Any, path: str) -> int | None:
         n = self._count(value, path)
         in_root = (self.lo is None or n >= self.lo) and (self.hi is None or n <= self.hi)
-        if not in_root and not self.ext:
-            unit = {"OCTET STRING": "bytes", "BIT STRING": "bits", "IA5String": "characters"}[self.kind]
-            allowed = str(self.lo) if self.lo == self.hi else _range_text(self.lo, self.hi)
-            raise self.fail(path, f" has {n} {unit}; allowed {allowed}")
-        if not in_root:
+        if not in_root:  # an extension size (measured by encoding), or a size the constraints check rejects
             return None
         return _add(_sized_length_bits(n, self.lo, self.hi, self.ext), n * self.unit_bits)
 
@@ -225,8 +285,6 @@ class _SequenceOf(_Node):
             raise self.fail(path, f": expected a list, got {type(value).__name__}")
         n = len(value)
         in_root = (self.lo is None or n >= self.lo) and (self.hi is None or n <= self.hi)
-        if not in_root and not self.ext:
-            raise self.fail(path, f" has {n} items; allowed {_range_text(self.lo, self.hi)}")
         bits = _sized_length_bits(n, self.lo, self.hi, self.ext) if in_root else None
         where = _where(path, self.name)
         for i, item in enumerate(value):
@@ -320,11 +378,12 @@ class Schema:
         return node
 
     def check(self, type_name: str, value: Any) -> int | None:
-        """Validate ``value`` as ``type_name``; return its UPER size in bits.
+        """Check the types and members of ``value`` as ``type_name``; return its UPER size in bits.
 
-        Raises :class:`V2XValueError` naming the path of the first bad value. The size is
-        exact for values without extension additions (all values this project writes);
-        None otherwise.
+        Raises :class:`V2XValueError` naming the path of the first bad value. Ranges and
+        sizes are asn1tools' to check (:func:`coopdrive.v2x.codec.validate` runs both).
+        The size is exact for values within their constraints and without extension
+        additions (all values this project writes); None for extension additions.
         """
         return self.node(type_name).check(value, "")
 
