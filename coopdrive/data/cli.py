@@ -47,6 +47,9 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
                       help="continue a log in --out, skipping finished episodes (the default)")
     mode.add_argument("--overwrite", dest="overwrite", action="store_true",
                       help="delete the log in --out (manifest, shards, feature caches) and start over")
+    p.add_argument("--verify", action="store_true",
+                   help="on resume, check every listed shard's sha256 too (always: present, right size); "
+                        "shards that fail are collected again")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="end with one JSON object of the figures")
     p.set_defaults(func=_collect, overwrite=False)
@@ -128,9 +131,7 @@ def _agent_names(args: argparse.Namespace) -> tuple[str, str]:
 
 def _collect(args: argparse.Namespace) -> int:
     from coopdrive.data.collect import collect
-    from coopdrive.data.sources import get_source, plan_specs
-
-    from coopdrive.data.sources import SourceNotFound
+    from coopdrive.data.sources import SourceNotFound, get_source, plan_specs
 
     try:
         args.ego, args.rsu = _agent_names(args)
@@ -139,9 +140,10 @@ def _collect(args: argparse.Namespace) -> int:
         request = {"scenario": args.scenario, "ego": args.ego, "rsu": args.rsu, "base_seed": args.seed,
                    "workers": args.workers}
         sizing = {} if args.shard_episodes is None else {"shard_episodes": args.shard_episodes}
-        result = collect(args.out, resolved.source, specs, args.workers, **sizing, overwrite=args.overwrite, request=request, source_name=resolved.name,
+        result = collect(args.out, resolved.source, specs, args.workers, **sizing, overwrite=args.overwrite,
+                         request=request, source_name=resolved.name,
                          replay={args.scenario: resolved.replay} if resolved.replay else None,
-                         progress=not args.no_progress)
+                         progress=not args.no_progress, verify=args.verify)
     except KeyboardInterrupt:
         print(f"interrupted; rerun the same command to resume into {args.out}", file=sys.stderr)
         return 130
@@ -149,6 +151,8 @@ def _collect(args: argparse.Namespace) -> int:
         return _fail(f"--scenario: {e}")
     except (ValueError, OSError) as e:
         return _fail(str(e).splitlines()[0] if str(e) else type(e).__name__)
+    for file, reason in result.shards_redone:
+        print(f"collected again: {file} ({reason})")
     print(f"collected {result.episodes_run} episodes ({result.episodes_skipped} already in the log), "
           f"{result.rows_written} samples in {result.shards_written} shards, {result.samples_per_s:.1f} samples/s, "
           f"writer {100 * result.writer_share:.1f} % of worker time")

@@ -10,6 +10,7 @@ import pytest
 
 from coopdrive.data import sources
 from coopdrive.data.cli import add_commands
+from coopdrive.data.shards import shard_path
 from coopdrive.data.sources import ResolvedSource, SourceNotFound, episode_seed, get_source, register_source
 from coopdrive.data.synthetic import SyntheticSource
 
@@ -137,3 +138,21 @@ def test_dataset_flags_build_a_dataset(v2x_log):
     assert kwargs["localisation_noise"] == (0.5, 0.05) and kwargs["budget_bytes_per_s"] == 700.0
     ds = LogDataset(v2x_log, split="all", **kwargs)
     assert ds.describe()["replay"] and len(ds.episodes) == 6
+
+
+def test_collect_verify_recollects_a_flipped_shard(tmp_path, capsys, registered):
+    out = tmp_path / "log"
+    argv = ["collect", "--scenario", "synthetic-town", "--episodes", "2", "--out", str(out), "--no-progress"]
+    assert _run(argv, capsys)[0] == 0
+    shard = shard_path(out, json.loads((out / "manifest.json").read_text())["shards"][0]["file"])
+    good = shard.read_bytes()
+    flipped = bytearray(good)
+    flipped[len(flipped) // 2] ^= 0xFF  # same size: only the sha256 tells
+    shard.write_bytes(bytes(flipped))
+    code, stdout, _ = _run(argv, capsys)
+    assert code == 0 and "collected again" not in stdout and shard.read_bytes() != good  # size check alone passes
+    code, stdout, _ = _run([*argv, "--verify", "--json"], capsys)
+    result = json.loads(stdout.strip().splitlines()[-1])
+    assert code == 0 and f"collected again: {shard.name} (" in stdout
+    assert result["episodes_run"] == 2 and [r["file"] for r in result["shards_redone"]] == [shard.name]
+    assert shard.read_bytes() == good  # the same seeds give the same shard, byte for byte
