@@ -84,6 +84,11 @@ def bsm_to_j2735(b: Bsm) -> dict[str, Any]:
 def bsm_from_j2735(value: dict[str, Any]) -> Bsm:
     """The SI core data of a J2735 BasicSafetyMessage value (validated first)."""
     codec.validate("bsm", value)
+    return _bsm_of_valid(value)
+
+
+def _bsm_of_valid(value: dict[str, Any]) -> Bsm:
+    """The SI core data of a value the codec has validated (decoding validates)."""
     c = value["coreData"]
     acc, a, br = c["accuracy"], c["accelSet"], c["brakes"]
     steer = U.STEERING_ANGLE.from_j2735(c["angle"])
@@ -123,4 +128,4 @@ def encode_bsm(b: Bsm) -> bytes:
 def decode_bsm(frame: bytes) -> Bsm:
     """The SI core data carried by a UPER MessageFrame (raises V2XError on bad bytes)."""
     _, value = codec.decode(frame, "bsm")
-    return bsm_from_j2735(value)
+    return _bsm_of_valid(value)

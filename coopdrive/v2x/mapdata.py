@@ -234,6 +234,11 @@ def map_to_j2735(m: MapMessage) -> dict[str, Any]:
 def map_from_j2735(value: dict[str, Any]) -> MapMessage:
     """The SI MapData of a J2735 value (validated first); road segments are not read."""
     codec.validate("map", value)
+    return _map_of_valid(value)
+
+
+def _map_of_valid(value: dict[str, Any]) -> MapMessage:
+    """The SI MapData of a value the codec has validated (decoding validates)."""
     inters = []
     for k, g in enumerate(value.get("intersections", [])):
         rp = g["refPoint"]
@@ -268,7 +273,7 @@ def encode_map(m: MapMessage) -> bytes:
 def decode_map(frame: bytes) -> MapMessage:
     """The SI MapData carried by a UPER MessageFrame (raises V2XError on bad bytes)."""
     _, value = codec.decode(frame, "map")
-    return map_from_j2735(value)
+    return _map_of_valid(value)
 
 
 # --------------------------------------------------------------------------- planner input
