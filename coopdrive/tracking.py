@@ -1,4 +1,4 @@
-"""The RSU's multi-object tracker: one filterpy Kalman filter per track, Hungarian matching.
+"""The RSU's multi-object tracker: one Kalman filter per track, Hungarian matching.
 
 Motion model: constant velocity, state ``[x, y, vx, vy]`` (world frame, m and m/s),
 white-noise acceleration. We chose the linear CV filter over filterpy's UKF with a
@@ -19,6 +19,12 @@ after ``confirm_hits`` detections; delete tentative tracks after more than
 without a detection. Heading (a circular moving average that undoes 180-degree flips),
 box size (mean of the last detections) and class (majority vote) are smoothed beside
 the filter; each carries a 1-sigma that goes into the SDSM confidences.
+
+The filter is :class:`CvKalmanFilter`, filterpy's ``KalmanFilter`` predict/update
+equations (Joseph-form covariance update) written out in the same numpy operations, so
+its estimates equal filterpy's bit for bit (tested); ``TrackerConfig.kalman_backend =
+"filterpy"`` runs filterpy's own class instead, as the reference. Importing filterpy
+costs about a second (it imports ``scipy.stats``), most of a fresh env's first reset.
 """
 
 from __future__ import annotations
@@ -28,9 +34,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from filterpy.kalman import KalmanFilter
 from scipy.optimize import linear_sum_assignment
-from scipy.stats import chi2
+from scipy.special import gammaincinv
 
 from coopdrive.sensors.config import N_CLASSES, TrackerConfig
 from coopdrive.sensors.rsu import Detections
@@ -42,6 +47,44 @@ MIN_SPEED_FOR_DIRECTION_MPS = 0.1  # below this the speed sigma uses the mean ve
 def _wrap(angle: float) -> float:
     """A scalar angle wrapped to [-pi, pi) [rad] (plain floats: this runs per track per scan)."""
     return (angle + math.pi) % math.tau - math.pi
+
+
+class CvKalmanFilter:
+    """A linear Kalman filter with filterpy's ``KalmanFilter`` interface as the tracker
+    uses it (``x``, ``P``, ``H``, ``R``; ``predict(F=, Q=)``, ``update(z)``), and its
+    arithmetic: the same products in the same order, so the same floats."""
+
+    def __init__(self, dim_x: int, dim_z: int):
+        self.dim_z = dim_z
+        self.x = np.zeros((dim_x, 1))
+        self.P = np.eye(dim_x)
+        self.H = np.zeros((dim_z, dim_x))
+        self.R = np.eye(dim_z)
+        self._I = np.eye(dim_x)
+
+    def predict(self, F: np.ndarray, Q: np.ndarray) -> None:
+        self.x = np.dot(F, self.x)
+        self.P = np.dot(np.dot(F, self.P), F.T) + Q
+
+    def update(self, z: np.ndarray) -> None:
+        H, R = self.H, self.R
+        y = np.asarray(z, dtype=float).reshape(self.dim_z, 1) - np.dot(H, self.x)
+        PHT = np.dot(self.P, H.T)
+        S = np.dot(H, PHT) + R
+        K = np.dot(PHT, np.linalg.inv(S))
+        self.x = self.x + np.dot(K, y)
+        I_KH = self._I - np.dot(K, H)
+        # Joseph form: stays symmetric positive definite for any gain
+        self.P = np.dot(np.dot(I_KH, self.P), I_KH.T) + np.dot(np.dot(K, R), K.T)
+
+
+def kalman_filter(backend: str, dim_x: int, dim_z: int):
+    """A new filter of the configured backend ("numpy": :class:`CvKalmanFilter`; "filterpy")."""
+    if backend == "filterpy":
+        from filterpy.kalman import KalmanFilter  # the reference; imported only when chosen
+
+        return KalmanFilter(dim_x=dim_x, dim_z=dim_z)
+    return CvKalmanFilter(dim_x, dim_z)
 
 
 class TrackStatus(enum.IntEnum):
@@ -87,7 +130,7 @@ class TrackSet:
 class _Track:
     """One track: its Kalman filter and the smoothed quantities beside it."""
 
-    def __init__(self, track_id: int, kf: KalmanFilter, time_s: float, heading: float,
+    def __init__(self, track_id: int, kf: CvKalmanFilter, time_s: float, heading: float,
                  heading_var: float, size: np.ndarray, cls: int, truth_id: int, window: int):
         self.id = track_id
         self.kf = kf
@@ -114,7 +157,8 @@ class Tracker:
         var_p = self.config.measurement_position_sigma_m ** 2
         var_v = self.config.measurement_velocity_sigma_mps ** 2
         self.R = np.diag([var_p, var_p, var_v, var_v][: self.dim_z])  # (m, m)
-        self.gate = float(chi2.ppf(self.config.gate_probability, self.dim_z))  # squared Mahalanobis
+        # squared Mahalanobis gate: the chi-square quantile, 2 gammaincinv(k/2, p) (= scipy.stats.chi2.ppf)
+        self.gate = float(2.0 * gammaincinv(self.dim_z / 2, self.config.gate_probability))
         self._fq_cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
         self.reset()
 
@@ -237,7 +281,7 @@ class Tracker:
 
     def _birth(self, d: Detections, j: int, z: np.ndarray, t: float) -> _Track:
         c = self.config
-        kf = KalmanFilter(dim_x=4, dim_z=self.dim_z)
+        kf = kalman_filter(c.kalman_backend, 4, self.dim_z)
         kf.x = np.zeros((4, 1))
         kf.x[:2, 0] = d.position[j]
         kf.x[2:, 0] = d.velocity[j] if c.use_detected_velocity else 0.0

@@ -28,6 +28,7 @@ from dataclasses import dataclass, replace
 from coopdrive.config import check
 
 N_CLASSES = 5  # len(coopdrive.sim.truth.ObjectClass): vehicle, pedestrian, cyclist, animal, unknown
+KALMAN_BACKENDS = ("numpy", "filterpy")  # TrackerConfig.kalman_backend: ours, or filterpy's class (the reference)
 
 
 def _nonneg(name: str, value: float) -> None:
@@ -145,6 +146,7 @@ class TrackerConfig:
     use_detected_velocity: bool = True  # update with the detector's velocity as well as position
     process_accel_sigma_mps2: float = 3.0  # white-noise acceleration of the CV model, 1 sigma [m/s^2]
     init_velocity_sigma_mps: float = 3.0  # velocity uncertainty of a new track, 1 sigma [m/s]
+    kalman_backend: str = "numpy"  # "numpy" (coopdrive.tracking.CvKalmanFilter) or "filterpy" (the reference)
 
     # --- association and track management
     gate_probability: float = 0.999  # chi-square gate: a true match falls inside with this probability
@@ -177,6 +179,8 @@ class TrackerConfig:
         check(self.max_tentative_misses >= 0, "max_tentative_misses", self.max_tentative_misses, ">= 0")
         check(0.0 < self.heading_gain <= 1.0, "heading_gain", self.heading_gain, "in (0, 1]")
         check(self.size_window >= 1, "size_window", self.size_window, ">= 1")
+        check(self.kalman_backend in KALMAN_BACKENDS, "kalman_backend", self.kalman_backend,
+              f"one of {list(KALMAN_BACKENDS)}")
 
 
 @dataclass(frozen=True)
