@@ -1,8 +1,8 @@
 """Background traffic on highway-env's IDM/MOBIL vehicles, without its hot spots.
 
-highway-env spends most of a step on two things the world does not need (see
-shared/spec/highway-env-notes.md): the closest-lane lookup over every lane after every
-vehicle step, and the all-pairs right-of-way prediction. Here
+highway-env spends most of a step on two things the world does not need (a profile of
+its step shows them): the closest-lane lookup over every lane after every vehicle step,
+and the all-pairs right-of-way prediction. Here
 
 - :class:`FastLaneMixin` replaces the lookup with a route-aware one: keep the current
   lane while the vehicle is on it, else look at its side lanes and the next lanes of

@@ -7,10 +7,12 @@ episode have a complete 3 s future.
 
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
 
 import torch
 
+from coopdrive.data.cli import add_commands
 from coopdrive.data.collect import collect
 from coopdrive.data.sources import plan_specs
 from coopdrive.data.synthetic import SyntheticSource
@@ -28,3 +30,13 @@ def make_log(out: Path, source: SyntheticSource, episodes: int, scenario: str = 
     return collect(out, source, specs, workers, shard_episodes=shard_episodes, replay=replay, progress=False,
                    verify=verify)
 
+
+
+def run_cli(argv, capsys) -> tuple[int, str, str]:
+    """``coopdrive <argv>`` for the log commands, in process: (exit code, stdout, stderr)."""
+    parser = argparse.ArgumentParser(prog="coopdrive")
+    add_commands(parser.add_subparsers(dest="command"))
+    args = parser.parse_args(argv)
+    code = args.func(args)
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err

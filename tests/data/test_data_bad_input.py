@@ -5,27 +5,18 @@ flipped and deleted shards and collects their episodes again."""
 
 from __future__ import annotations
 
-import argparse
 import json
 import shutil
 
 import pytest
 
-from coopdrive.data.cli import add_commands
 from coopdrive.data.dataset import LogDataset
 from coopdrive.data.manifest import MANIFEST_NAME, ManifestError, load_manifest
 from coopdrive.data.shards import CorruptShardError, shard_path
 from coopdrive.data.verify import verify_log
-from data_fixtures import V2X_SOURCE, make_log
+from data_fixtures import run_cli, V2X_SOURCE, make_log
 
 
-def _run(argv, capsys):
-    parser = argparse.ArgumentParser(prog="coopdrive")
-    add_commands(parser.add_subparsers(dest="command"))
-    args = parser.parse_args(argv)
-    code = args.func(args)
-    captured = capsys.readouterr()
-    return code, captured.out, captured.err
 
 
 def _edit_manifest(folder, edit) -> None:
@@ -68,7 +59,7 @@ def test_a_manifest_of_the_wrong_structure_names_the_file_and_the_field(v2x_log_
     with pytest.raises(ManifestError, match=message):
         LogDataset(v2x_log_copy, split="all")
     for argv in (["logs", "verify", str(v2x_log_copy)], ["logs", "info", str(v2x_log_copy)]):
-        code, out, err = _run(argv, capsys)
+        code, out, err = run_cli(argv, capsys)
         assert code == 2 and out == ""
         assert err.startswith(f"error: {where}") and len(err.strip().splitlines()) == 1
 

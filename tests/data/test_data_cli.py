@@ -13,6 +13,7 @@ from coopdrive.data.cli import add_commands
 from coopdrive.data.shards import shard_path
 from coopdrive.data.sources import ResolvedSource, SourceNotFound, episode_seed, get_source, register_source
 from coopdrive.data.synthetic import SyntheticSource
+from data_fixtures import run_cli
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -21,11 +22,6 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _run(argv, capsys):
-    args = _parser().parse_args(argv)
-    code = args.func(args)
-    captured = capsys.readouterr()
-    return code, captured.out, captured.err
 
 
 @pytest.fixture
@@ -47,14 +43,14 @@ def test_collect_then_info(tmp_path, capsys, registered):
     out = tmp_path / "log"
     argv = ["collect", "--scenario", "synthetic-town", "--rsu", "nearest-k", "--episodes", "3",
             "--workers", "1", "--out", str(out), "--seed", "7", "--no-progress", "--json"]
-    code, stdout, _ = _run(argv, capsys)
+    code, stdout, _ = run_cli(argv, capsys)
     assert code == 0
     result = json.loads(stdout.strip().splitlines()[-1])
     assert result["episodes_run"] == 3 and result["rows_written"] == 24 and result["samples_per_s"] > 0
-    code, stdout, _ = _run(argv, capsys)
+    code, stdout, _ = run_cli(argv, capsys)
     assert code == 0 and json.loads(stdout.strip().splitlines()[-1])["episodes_skipped"] == 3
 
-    code, stdout, _ = _run(["logs", "info", str(out), "--json"], capsys)
+    code, stdout, _ = run_cli(["logs", "info", str(out), "--json"], capsys)
     assert code == 0
     info = json.loads(stdout.strip().splitlines()[-1])
     assert info["totals"]["episodes"] == 3 and info["rows"] == [{"scenario": "synthetic-town", "shards": 1, "episodes": 3, "rows": 24,
@@ -69,7 +65,7 @@ def test_collect_then_info(tmp_path, capsys, registered):
 
 
 def test_unregistered_combination_is_a_one_line_error(tmp_path, capsys):
-    code, _, err = _run(["collect", "--scenario", "intersection", "--episodes", "2", "--out",
+    code, _, err = run_cli(["collect", "--scenario", "intersection", "--episodes", "2", "--out",
                          str(tmp_path / "x")], capsys)
     lines = err.strip().splitlines()
     assert code == 2 and len(lines) == 1
@@ -81,10 +77,10 @@ def test_unregistered_combination_is_a_one_line_error(tmp_path, capsys):
 def test_resume_mismatch_is_a_one_line_error(tmp_path, capsys, registered):
     out = tmp_path / "log"
     base = ["collect", "--scenario", "synthetic-town", "--episodes", "1", "--out", str(out), "--no-progress"]
-    assert _run(base, capsys)[0] == 0
-    code, _, err = _run(base[:-1] + ["--seed", "3", "--no-progress"], capsys)
+    assert run_cli(base, capsys)[0] == 0
+    code, _, err = run_cli(base[:-1] + ["--seed", "3", "--no-progress"], capsys)
     assert code == 2 and len(err.strip().splitlines()) == 1 and "--overwrite" in err
-    assert _run(base + ["--seed", "3", "--overwrite"], capsys)[0] == 0
+    assert run_cli(base + ["--seed", "3", "--overwrite"], capsys)[0] == 0
 
 
 def test_bad_arguments_exit_2(capsys):
@@ -143,15 +139,15 @@ def test_dataset_flags_build_a_dataset(v2x_log):
 def test_collect_verify_recollects_a_flipped_shard(tmp_path, capsys, registered):
     out = tmp_path / "log"
     argv = ["collect", "--scenario", "synthetic-town", "--episodes", "2", "--out", str(out), "--no-progress"]
-    assert _run(argv, capsys)[0] == 0
+    assert run_cli(argv, capsys)[0] == 0
     shard = shard_path(out, json.loads((out / "manifest.json").read_text())["shards"][0]["file"])
     good = shard.read_bytes()
     flipped = bytearray(good)
     flipped[len(flipped) // 2] ^= 0xFF  # same size: only the sha256 tells
     shard.write_bytes(bytes(flipped))
-    code, stdout, _ = _run(argv, capsys)
+    code, stdout, _ = run_cli(argv, capsys)
     assert code == 0 and "collected again" not in stdout and shard.read_bytes() != good  # size check alone passes
-    code, stdout, _ = _run([*argv, "--verify", "--json"], capsys)
+    code, stdout, _ = run_cli([*argv, "--verify", "--json"], capsys)
     result = json.loads(stdout.strip().splitlines()[-1])
     assert code == 0 and f"collected again: {shard.name} (" in stdout
     assert result["episodes_run"] == 2 and [r["file"] for r in result["shards_redone"]] == [shard.name]

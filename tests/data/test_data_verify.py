@@ -7,22 +7,13 @@ import json
 
 import pytest
 
-from coopdrive.data.cli import add_commands
 from coopdrive.data.dataset import LogDataset
 from coopdrive.data.manifest import load_manifest
 from coopdrive.data.shards import CorruptShardError
 from coopdrive.data.verify import verify_log
+from data_fixtures import run_cli
 
 
-def _run(argv, capsys):
-    import argparse
-
-    parser = argparse.ArgumentParser(prog="coopdrive")
-    add_commands(parser.add_subparsers(dest="command"))
-    args = parser.parse_args(argv)
-    code = args.func(args)
-    captured = capsys.readouterr()
-    return code, captured.out, captured.err
 
 
 def _flip_byte(path, offset=None):
@@ -33,7 +24,7 @@ def _flip_byte(path, offset=None):
 
 
 def test_clean_log_verifies(v2x_log, capsys):
-    code, out, _ = _run(["logs", "verify", str(v2x_log), "--json"], capsys)
+    code, out, _ = run_cli(["logs", "verify", str(v2x_log), "--json"], capsys)
     assert code == 0
     report = json.loads(out.strip().splitlines()[-1])
     assert report["passed"] and report["checked"] == report["ok"] == 6
@@ -42,7 +33,7 @@ def test_clean_log_verifies(v2x_log, capsys):
 def test_one_flipped_byte_is_reported_by_name(v2x_log_copy, capsys):
     victim = load_manifest(v2x_log_copy).shards[2].file
     _flip_byte(v2x_log_copy / "shards" / victim)
-    code, out, _ = _run(["logs", "verify", str(v2x_log_copy), "--json"], capsys)
+    code, out, _ = run_cli(["logs", "verify", str(v2x_log_copy), "--json"], capsys)
     assert code == 1
     assert f"CORRUPT {victim}: sha256" in out
     report = json.loads(out.strip().splitlines()[-1])
@@ -65,7 +56,7 @@ def test_truncated_and_missing_shards_are_named(v2x_log_copy, capsys):
     report = verify_log(v2x_log_copy)
     reasons = dict(report.corrupt)
     assert "truncated" in reasons[shards[0].file] and "missing" in reasons[shards[1].file]
-    code, _, _ = _run(["logs", "verify", str(v2x_log_copy), "--quick"], capsys)
+    code, _, _ = run_cli(["logs", "verify", str(v2x_log_copy), "--quick"], capsys)
     assert code == 1
 
 
@@ -79,5 +70,5 @@ def test_a_dataset_only_checks_what_it_reads(v2x_log_copy):
 
 
 def test_verify_bad_input_is_exit_2(tmp_path, capsys):
-    code, _, err = _run(["logs", "verify", str(tmp_path / "nothing")], capsys)
+    code, _, err = run_cli(["logs", "verify", str(tmp_path / "nothing")], capsys)
     assert code == 2 and err.strip().splitlines() == [f"error: log folder '{tmp_path / 'nothing'}' does not exist"]
