@@ -9,7 +9,8 @@ world (coopdrive/expert_world.py: the same episodes as the environment, ~15x fas
 
 Part 2 (``compare``): on the occluded presets, idm-camera (no RSU), idm-v2x under the risk
 and all RSU policies, and for reference the expert and constant velocity, all on the
-same seeds (``--rows`` picks others). The
+same seeds (``--rows`` picks others); each row is also compared with the first seed by
+seed (which seeds crashed in one run only, and the exact McNemar p-value of that split). The
 claim to check: the camera-only IDM crashes visibly more often than the V2X one.
 
     python benchmarks/expert_report.py                 # both parts, 200 / 100 episodes
@@ -30,7 +31,7 @@ import time
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-from coopdrive.eval import evaluate  # noqa: E402
+from coopdrive.eval import evaluate, paired_flags  # noqa: E402
 from coopdrive.eval_cli import format_table  # noqa: E402
 from coopdrive.expert_world import evaluate_expert_world  # noqa: E402
 
@@ -105,9 +106,19 @@ def main(argv=None) -> int:
             rows = [_row(s, e, r, n_cmp, args.seed, max_steps, args.out, args.overrides) for e, r in pairs]
             print(f"== comparison on {s} ==")
             print(format_table(rows))
+            # common random numbers: every row ran the same seeds, so compare seed by seed
+            first, paired = rows[0], []
+            for r in rows[1:]:
+                pair = paired_flags(first["records"], r["records"])
+                paired.append({"a": f"{first['ego']}/{first['rsu']}", "b": f"{r['ego']}/{r['rsu']}", **pair})
+                print(f"paired on {pair['seeds']} seeds: {first['ego']}/{first['rsu']} alone crashed in "
+                      f"{pair['only_a']}, {r['ego']}/{r['rsu']} alone in {pair['only_b']} "
+                      f"(exact McNemar p = {pair['p_value']:.3g})")
             print()
-            result["compare"][s] = [{k: r[k] for k in ("ego", "rsu", "episodes", "collision", "at_fault", "arrived",
-                                                       "route_completion", "bytes_per_s")} for r in rows]
+            result["compare"][s] = {
+                "rows": [{k: r[k] for k in ("ego", "rsu", "episodes", "collision", "at_fault", "arrived",
+                                            "route_completion", "bytes_per_s")} for r in rows],
+                "paired": paired}
     if args.json:
         print(json.dumps(result, default=float))
     return 0

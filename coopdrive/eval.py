@@ -70,6 +70,20 @@ def wilson(k: int, n: int, confidence: float = CONFIDENCE) -> tuple[float, float
     return (0.0 if k == 0 else max(0.0, centre - half)), (1.0 if k == n else min(1.0, centre + half))
 
 
+def paired_flags(a: list[dict], b: list[dict], key: str = "collision") -> dict:
+    """Two runs on the same seeds compared episode by episode (common random numbers):
+    how many seeds raised flag ``key`` in ``a`` only and in ``b`` only, and the exact
+    two-sided McNemar p-value of that split (the binomial test of the discordant seeds
+    against 1/2). Seeds present in only one run are left out."""
+    by_seed = {r["seed"]: bool(r[key]) for r in b}
+    pairs = [(bool(r[key]), by_seed[r["seed"]]) for r in a if r["seed"] in by_seed]
+    only_a = sum(1 for x, y in pairs if x and not y)
+    only_b = sum(1 for x, y in pairs if y and not x)
+    n = only_a + only_b
+    tail = sum(math.comb(n, i) for i in range(min(only_a, only_b) + 1)) / 2 ** n if n else 0.5
+    return {"flag": key, "seeds": len(pairs), "only_a": only_a, "only_b": only_b, "p_value": min(1.0, 2 * tail)}
+
+
 def bootstrap_interval(x: Sequence[float], confidence: float = CONFIDENCE, resamples: int = BOOTSTRAP_RESAMPLES,
                        seed: int = BOOTSTRAP_SEED) -> tuple[float, float, float]:
     """(mean, low, high): the percentile bootstrap interval of the mean of ``x``.

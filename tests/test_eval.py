@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from coopdrive import eval_cli
-from coopdrive.eval import CONVENTIONS, bootstrap_interval, evaluate, summarize, wilson
+from coopdrive.eval import CONVENTIONS, bootstrap_interval, evaluate, paired_flags, summarize, wilson
 
 
 @pytest.fixture(scope="module")
@@ -132,3 +132,25 @@ def test_cli_help_names_the_intervals_and_a_bad_preset_names_its_flag(capsys):
         _cli(["eval", "--ego", "no-such-ego", "--episodes", "1", "--no-progress"])
     assert e.value.code == 2
     assert "--ego: no agent named 'no-such-ego'" in capsys.readouterr().err
+
+
+def _flags(crashed_seeds, n=20):
+    return [{"seed": s, "collision": s in crashed_seeds} for s in range(n)]
+
+
+def test_paired_flags_count_discordant_seeds_and_give_the_exact_mcnemar_p():
+    a, b = _flags({0, 1, 2, 3, 4, 5, 6, 9}), _flags({9})  # 7 seeds crash in a only, 1 in both, 0 in b only
+    out = paired_flags(a, b)
+    assert out == {"flag": "collision", "seeds": 20, "only_a": 7, "only_b": 0, "p_value": 2 / 2 ** 7}
+    assert paired_flags(b, a)["only_b"] == 7 and paired_flags(b, a)["p_value"] == out["p_value"]  # symmetric
+    even = paired_flags(_flags({0, 1}), _flags({2, 3}))  # 2 against 2: no evidence either way
+    assert even["p_value"] == 1.0
+    split = paired_flags(_flags({0, 1, 2}), _flags({3}))  # 3 vs 1 of 4: 2 * (1 + 4) / 16
+    assert split["p_value"] == 10 / 16
+
+
+def test_paired_flags_use_only_the_shared_seeds():
+    a = _flags({0, 1}, n=4)
+    b = [r for r in _flags({1}, n=4) if r["seed"] != 0]  # seed 0 missing from b
+    out = paired_flags(a, b)
+    assert out["seeds"] == 3 and out["only_a"] == 0 and out["only_b"] == 0 and out["p_value"] == 1.0
