@@ -1,6 +1,6 @@
 """The plan follower (pure pursuit + PI speed) on its own: on a feasible plan the executed path stays close.
 
-Stated tolerance (also in the README): executed position within 0.35 m of every
+Stated tolerance (also in docs/world.md): executed position within 0.35 m of every
 waypoint at its time stamp and within 0.35 m laterally of the plan's polyline, for
 plans a car can drive (arcs down to 25 m radius at 8 m/s, a 3.5 m lane change at
 10 m/s, accelerating 5 -> 10 m/s, braking 8 -> 0 m/s), tracked open loop for 3 s.
