@@ -21,7 +21,7 @@ from coopdrive.v2x.channel import Channel, SendResult
 from coopdrive.v2x.config import SdsmConfig
 from coopdrive.v2x.geodesy import GeoOrigin
 from coopdrive.v2x.messages import Bsm
-from coopdrive.v2x.send_path import order_tracks, rsu_source_id, track_list, tracks_to_objects
+from coopdrive.v2x.send_path import rsu_source_id, send_tracks, track_list
 from coopdrive.v2x.writer import SdsmWriter
 
 MAX_TRACKS = 32  # [1] track slots in the RSU observation and action
@@ -150,13 +150,8 @@ class Roadside:
         if t is None or len(t) == 0:
             return None
         offered = track_list(t, self.index, now_s, self.track_priorities(t, priorities))
-        ego_xy = np.array([np.asarray(p, np.float64)[:2] for p in receivers.values()]).reshape(-1, 2)
-        order = order_tracks(offered, ego_xy)
-        if not order.size:
-            return None
-        objects = tracks_to_objects(offered, order, self.writer, now_s)
-        result = channel.send(now_s, self.name, self.writer.packer(now_s, objects), self.position, receivers)
-        if result.status == "sent":  # (the packer advanced the message counter)
+        result, order = send_tracks(channel, self.name, self.writer, offered, now_s, self.position, receivers)
+        if result is not None and result.status == "sent":  # (the packer advanced the message counter)
             for i in result.items:
                 self.last_sent[int(offered["track_id"][order[i]])] = now_s
         return result

@@ -68,7 +68,7 @@ class RsuSite:
     """One RSU as the SDSM path sees it."""
 
     position_m: tuple[float, float, float] = (0.0, 0.0, 6.0)  # world east, north, up of the refPos [m]
-    source_id: str = "52535530"  # its 4-byte temporary id, hex
+    source_id: str = rsu_source_id(0).hex()  # its 4-byte temporary id, hex
 
     def __post_init__(self) -> None:
         if len(self.position_m) != 3:
@@ -172,6 +172,24 @@ def tracks_to_objects(tracks: Mapping[str, np.ndarray], order: Sequence[int], wr
         speed_sigma_mps=t["sigma_speed"], heading_sigma_rad=t["sigma_heading"])
 
 
+def send_tracks(channel: Any, sender: str, writer: Any, tracks: Mapping[str, np.ndarray], now_s: float,
+                sender_xy: Sequence[float], receivers: Mapping[str, Sequence[float]]) -> tuple[Any, np.ndarray]:
+    """Offer one RSU's track list to ``channel`` as ``sender``: ordered by
+    :func:`order_tracks` towards the ``receivers`` (name -> world position), written as
+    SDSM objects by ``writer`` and packed within the link's budget.
+
+    Returns (the channel's ``SendResult``, the offered order). When no track has a
+    positive priority nothing is offered and the channel is not asked (None): the
+    channel draws on every send, so the online RSU and a log replay must skip alike.
+    """
+    ego_xy = np.array([np.asarray(p, np.float64)[:2] for p in receivers.values()]).reshape(-1, 2)
+    order = order_tracks(tracks, ego_xy)
+    if not order.size:
+        return None, order
+    objects = tracks_to_objects(tracks, order, writer, now_s)
+    return channel.send(now_s, sender, writer.packer(now_s, objects), sender_xy, receivers), order
+
+
 class V2xPath:
     """One episode's RSU -> ego path replayed from track lists: writers, channel and each
     ego's inbox (the environment runs the same steps with its live RSUs and egos).
@@ -206,14 +224,10 @@ class V2xPath:
         name = f"rsu_{rsu}"
         if not self.channel.due(now_s, name):
             return None  # keeps the writer's message counter where the online RSU had it
-        ego_xy = np.array([np.asarray(p, np.float64)[:2] for p in egos.values()]).reshape(-1, 2)
-        order = order_tracks(tracks, ego_xy)
-        writer = self.writers[rsu]
-        objects = tracks_to_objects(tracks, order, writer, now_s)
         receivers = {k: np.asarray(v, np.float64)[:2] for k, v in egos.items()}
         site = self.context.rsus[rsu].position_m
-        result = self.channel.send(now_s, name, writer.packer(now_s, objects), site[:2], receivers)
-        return result.frame
+        result, _ = send_tracks(self.channel, name, self.writers[rsu], tracks, now_s, site[:2], receivers)
+        return None if result is None else result.frame
 
     def receive(self, now_s: float, ego: str, pose: Sequence[float]) -> tuple[list[bytes], Any]:
         """Frames that reached ``ego`` by ``now_s`` and its ObjectTokens (tokens, mask, keys)
