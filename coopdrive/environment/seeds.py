@@ -37,6 +37,7 @@ def world_seed(seed: int | None) -> int:
     return episode_seeds(seed).world_int()
 
 
-def policy_streams(seed: int, n: int) -> list[np.random.SeedSequence]:
-    """``n`` streams for the policies of an episode (in agent order), apart from the env's."""
-    return np.random.SeedSequence([seed, 1]).spawn(n)
+def policy_streams(seed: int | None, n: int) -> list[np.random.SeedSequence]:
+    """``n`` streams for the policies of an episode (in agent order), apart from the env's
+    (None: fresh OS entropy, as ``reset(None)`` gives the env)."""
+    return (np.random.SeedSequence() if seed is None else np.random.SeedSequence([seed, 1])).spawn(n)

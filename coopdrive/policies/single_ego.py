@@ -11,12 +11,10 @@ from __future__ import annotations
 from typing import Any
 
 import gymnasium
-import numpy as np
 
 from coopdrive.environment.checks import checked_seed
 from coopdrive.environment.parallel import CoopDriveEnv
-from coopdrive.environment.seeds import policy_streams
-from coopdrive.policies import make_agent
+from coopdrive.policies.team import PolicyTeam
 
 
 class SingleEgoEnv(gymnasium.Env):
@@ -28,8 +26,7 @@ class SingleEgoEnv(gymnasium.Env):
                                   overrides=tuple(overrides))
         self.render_mode = render_mode
         self.learner = self.multi.ego_names[0]
-        self.rsu_policies = {name: make_agent(rsu, role="rsu") for name in self.multi.rsu_names}
-        self.others = {name: make_agent("expert", role="ego") for name in self.multi.ego_names[1:]}
+        self.team = PolicyTeam(self.multi, "expert", rsu, learners=(self.learner,))  # the other egos and the RSUs
         self.observation_space = self.multi.observation_space(self.learner)
         self.action_space = self.multi.action_space(self.learner)
         self._obs: dict[str, Any] = {}
@@ -37,23 +34,12 @@ class SingleEgoEnv(gymnasium.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         seed = checked_seed(seed)  # before Gymnasium's own check, so bad seeds read as in the multi-agent env
         super().reset(seed=seed)
-        self._obs, infos = self.multi.reset(seed=seed, options=options)
-        # The RSU and other-ego policies draw from the policy streams of the same seed (as
-        # PolicyTeam's do), so an episode is fixed by its seed alone.
-        n = len(self.rsu_policies) + len(self.others)
-        streams = policy_streams(seed, n) if seed is not None else np.random.SeedSequence().spawn(n)
-        for policy, stream in zip([*self.rsu_policies.values(), *self.others.values()], streams):
-            policy.reset(np.random.default_rng(stream))
+        # the team's policies draw from the policy streams of the same seed: an episode is fixed by it
+        self._obs, infos = self.team.reset(seed)
         return self._obs[self.learner], infos[self.learner]
 
     def step(self, action):
-        actions = {self.learner: action}
-        for name in self.multi.agents:
-            if name in self.rsu_policies:
-                actions[name] = self.rsu_policies[name](self._obs[name])
-            elif name in self.others:
-                policy = self.others[name]
-                actions[name] = policy.plan(self._obs[name], self.multi.ego_context(name, privileged=policy.privileged))
+        actions = {**self.team.actions(self._obs), self.learner: action}
         obs, rewards, terms, truncs, infos = self.multi.step(actions)
         self._obs = obs
         return obs[self.learner], rewards[self.learner], terms[self.learner], truncs[self.learner], infos[self.learner]

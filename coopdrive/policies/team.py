@@ -2,7 +2,8 @@
 
 :class:`PolicyTeam` drives the egos with one ego agent preset and the RSUs with one RSU
 agent preset (names or paths, with ``--set params.x=...`` overrides each). The closed-
-loop evaluation, the env as a log source and the digest test all run episodes with it.
+loop evaluation, the env as a log source and the digest test all run episodes with it;
+the single-ego Gymnasium view drives every agent but its learner with one.
 """
 
 from __future__ import annotations
@@ -17,16 +18,19 @@ from coopdrive.policies import make_agent
 
 
 class PolicyTeam:
-    """Policies for every agent of ``env``: ``ego`` and ``rsu`` are agent preset names
-    (or paths), with optional ``--set params.x=...`` overrides each."""
+    """Policies for every agent of ``env`` but the ``learners`` (whose actions come from
+    elsewhere): ``ego`` and ``rsu`` are agent preset names (or paths), with optional
+    ``--set params.x=...`` overrides each."""
 
     def __init__(self, env: CoopDriveEnv, ego: str, rsu: str, ego_overrides: tuple[str, ...] = (),
-                 rsu_overrides: tuple[str, ...] = ()):
+                 rsu_overrides: tuple[str, ...] = (), *, learners: tuple[str, ...] = ()):
         self.env = env
-        self.egos = {name: make_agent(ego, role="ego", overrides=ego_overrides) for name in env.ego_names}
-        self.rsus = {name: make_agent(rsu, role="rsu", overrides=rsu_overrides) for name in env.rsu_names}
+        self.egos = {name: make_agent(ego, role="ego", overrides=ego_overrides)
+                     for name in env.ego_names if name not in learners}
+        self.rsus = {name: make_agent(rsu, role="rsu", overrides=rsu_overrides)
+                     for name in env.rsu_names if name not in learners}
 
-    def reset(self, seed: int) -> tuple[dict, dict]:
+    def reset(self, seed: int | None) -> tuple[dict, dict]:
         obs, infos = self.env.reset(seed=seed)
         # Policies draw from their own streams of the episode seed: the episode is fixed by it.
         policies = [*self.egos.values(), *self.rsus.values()]
@@ -35,11 +39,12 @@ class PolicyTeam:
         return obs, infos
 
     def actions(self, obs: dict[str, Any]) -> dict[str, np.ndarray]:
+        """The action of every live agent the team drives (learners left out)."""
         out = {}
         for name in self.env.agents:
             if name in self.egos:
                 policy = self.egos[name]
                 out[name] = policy.plan(obs[name], self.env.ego_context(name, privileged=policy.privileged))
-            else:
+            elif name in self.rsus:
                 out[name] = self.rsus[name](obs[name])
         return out
