@@ -54,5 +54,5 @@ def test_route_poses_clamp_and_the_planner_path_extends():
     np.testing.assert_allclose(xy, [[-5.0, 0.0], [10.0, 5.0], [10.0, 20.0]], atol=1e-12)  # straight on past both ends
     s, lat = path.project(np.array([[4.0, 1.5]]))
     np.testing.assert_allclose([s[0], lat[0]], [4.0, 1.5])
-    stub = g.Polyline(np.array([[2.0, 3.0]]))  # nothing left of the route: straight ahead
-    np.testing.assert_allclose(stub.pose_at(np.array([1.0]))[0], [[3.0, 3.0]])
+    single_point = g.Polyline(np.array([[2.0, 3.0]]))  # nothing left of the route: straight ahead
+    np.testing.assert_allclose(single_point.pose_at(np.array([1.0]))[0], [[3.0, 3.0]])
