@@ -130,20 +130,14 @@ def _agent_names(args: argparse.Namespace) -> tuple[str, str]:
 
 
 def _collect(args: argparse.Namespace) -> int:
-    from coopdrive.data.collect import collect
-    from coopdrive.data.sources import SourceNotFound, get_source, plan_specs
+    from coopdrive.data.collect import collect_agents
+    from coopdrive.data.sources import SourceNotFound
 
     try:
         args.ego, args.rsu = _agent_names(args)
-        resolved = get_source(args.scenario, args.ego, args.rsu)
-        specs = plan_specs(args.scenario, resolved.config, args.episodes, args.seed)
-        request = {"scenario": args.scenario, "ego": args.ego, "rsu": args.rsu, "base_seed": args.seed,
-                   "workers": args.workers}
-        sizing = {} if args.shard_episodes is None else {"shard_episodes": args.shard_episodes}
-        result = collect(args.out, resolved.source, specs, args.workers, **sizing, overwrite=args.overwrite,
-                         request=request, source_name=resolved.name,
-                         replay={args.scenario: resolved.replay} if resolved.replay else None,
-                         progress=not args.no_progress, verify=args.verify)
+        result = collect_agents(args.out, args.scenario, args.ego, args.rsu, args.episodes, args.seed, args.workers,
+                                shard_episodes=args.shard_episodes, overwrite=args.overwrite,
+                                progress=not args.no_progress, verify=args.verify)
     except KeyboardInterrupt:
         print(f"interrupted; rerun the same command to resume into {args.out}", file=sys.stderr)
         return 130

@@ -280,6 +280,23 @@ def collect(out_dir: str | os.PathLike, source: EpisodeSource, specs: Sequence[E
         writer_s=sum(r.writer_s for r in results), shard_done_s=tuple(done_s), shards_redone=tuple(redone))
 
 
+def collect_agents(out_dir: str | os.PathLike, scenario: str, ego: str, rsu: str, episodes: int, seed: int = 0,
+                   workers: int = 1, *, shard_episodes: int | None = None, overwrite: bool = False,
+                   progress: bool = True, verify: bool = False) -> CollectResult:
+    """``coopdrive collect``: episodes 0..episodes-1 of ``scenario`` with the ego and RSU
+    presets (their one names, e.g. ``rsu-all``) from the registered episode source, into
+    ``out_dir`` (resumed when it holds the same request)."""
+    from coopdrive.data.sources import get_source, plan_specs
+
+    resolved = get_source(scenario, ego, rsu)
+    specs = plan_specs(scenario, resolved.config, episodes, seed)
+    request = {"scenario": scenario, "ego": ego, "rsu": rsu, "base_seed": seed, "workers": workers}
+    sizing = {} if shard_episodes is None else {"shard_episodes": shard_episodes}
+    return collect(out_dir, resolved.source, specs, workers, **sizing, overwrite=overwrite, request=request,
+                   source_name=resolved.name, replay={scenario: resolved.replay} if resolved.replay else None,
+                   progress=progress, verify=verify)
+
+
 def _progress_bar(total: int, initial: int, enabled: bool):
     if not enabled:
         return None

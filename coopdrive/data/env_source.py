@@ -20,42 +20,54 @@ import numpy as np
 from coopdrive.config import ConfigError, jsonable, preset_names
 from coopdrive.data import schema as S
 from coopdrive.data.emit import merge_tracks
+from coopdrive.data.targets import LABEL_KEY
 from coopdrive.data.sources import EpisodeSpec, ResolvedSource, register_source
 from coopdrive.conventions import ROUTE_SPACING_M
 from coopdrive.environment.parallel import CoopDriveEnv
-from coopdrive.policies import load_agent_spec
+from coopdrive.policies import load_agent_spec, make_agent
 from coopdrive.policies.team import PolicyTeam
 from coopdrive.scenario import load_scenario
 from coopdrive.v2x.send_path import ReplayContext, RsuSite, rsu_source_id, track_list
 
 
 @functools.lru_cache(maxsize=4)
-def _cached_env(scenario: str, overrides: tuple[str, ...]) -> CoopDriveEnv:
-    """One env per worker process and scenario (building one costs ~0.3 s)."""
-    return CoopDriveEnv(scenario, overrides=overrides)
+def _cached_env(scenario: str, overrides: tuple[str, ...], expert_labels: bool = False) -> CoopDriveEnv:
+    """One env per worker process and scenario (building one costs ~0.3 s); with
+    ``expert_labels`` the privileged expert plans beside the egos (``infos[ego]["expert_plan"]``)."""
+    expert = make_agent("expert", role="ego").env_expert() if expert_labels else None
+    return CoopDriveEnv(scenario, overrides=overrides, expert=expert)
 
 
 @dataclass(frozen=True)
 class EnvEpisodeSource:
-    """Runs one logged episode per spec (picklable: workers rebuild the env lazily)."""
+    """Runs one logged episode per spec (picklable: workers rebuild the env lazily).
+
+    ``expert_labels`` (DAgger): the privileged expert plans at every state the egos
+    visit, and its plan, not the ego's realised future, becomes the row's target.
+    """
 
     scenario: str
     ego: str
     rsu: str
     overrides: tuple[str, ...] = ()
+    ego_overrides: tuple[str, ...] = ()
+    expert_labels: bool = False
 
     def __call__(self, spec: EpisodeSpec) -> Iterator[dict[str, Any]]:
-        env = _cached_env(self.scenario, self.overrides)
-        team = PolicyTeam(env, self.ego, self.rsu)
-        obs, _ = team.reset(spec.seed)
+        env = _cached_env(self.scenario, self.overrides, self.expert_labels)
+        team = PolicyTeam(env, self.ego, self.rsu, self.ego_overrides)
+        obs, infos = team.reset(spec.seed)
         has_v2x = bool(env.rsu_names)
         step = 0
         while env.agents:
             actions = team.actions(obs)
             for i, name in enumerate(env.ego_names):
                 if name in obs:
-                    yield self._row(env, spec, step, i, name, obs[name], actions, has_v2x)
-            obs, *_ = env.step(actions)
+                    row = self._row(env, spec, step, i, name, obs[name], actions, has_v2x)
+                    if self.expert_labels:
+                        row[LABEL_KEY] = infos[name]["expert_plan"]
+                    yield row
+            obs, _, _, _, infos = env.step(actions)
             step += 1
 
     def _row(self, env: CoopDriveEnv, spec: EpisodeSpec, step: int, i: int, name: str, obs: dict,

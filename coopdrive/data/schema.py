@@ -27,7 +27,7 @@ manifest and the Parquet schema metadata, so the shards open with no project cod
 | rsu_tracks | list<struct TRACK_FIELDS> | see below | world | every RSU's confirmed tracks at its last send time; null = ego-only |
 | map_lanes | fixed_size_list^3<float32>[32][20][2] | m | ego (GNSS pose) | MAP lane polylines in the observation; null = no MAP |
 | map_mask | fixed_size_list<bool>[32] | | | True = real lane; null = no MAP |
-| target_disp | fixed_size_list<fixed_size_list<float32>[2]>[6] | m | ego (true pose) | realised future step-wise displacements, 0.5 s apart |
+| target_disp | fixed_size_list<fixed_size_list<float32>[2]>[6] | m | ego (true pose) | realised future step-wise displacements, 0.5 s apart (DAgger logs: the expert's plan at that state) |
 | target_valid | fixed_size_list<bool>[6] | | | False past the episode's end |
 | future_boxes | list<struct BOX_FIELDS> | see below | world | truth boxes of every other road user at plan steps k=1..6 |
 | route | fixed_size_list<fixed_size_list<float32>[2]>[40] | m | world | route centreline ahead of the ego |

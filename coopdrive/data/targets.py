@@ -7,6 +7,10 @@ ground-truth boxes of every other road user at those same times. Both need steps
 the row, so the env runner emits per-step rows with a ``truth`` entry (the world's
 :class:`~coopdrive.sim.truth.Snapshot` at that step, or a dict with the same arrays)
 and :func:`finalise_targets` fills the target columns at the episode's end.
+
+DAgger logs are the exception: their egos are the planner being trained, and each row
+carries ``label_disp``, the privileged expert's plan at that state, which becomes its
+target (valid at every step); their manifest's request says ``labels = "expert-plan"``.
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ from coopdrive.data import schema as S
 from coopdrive.data.rows import RowError, empty_struct
 
 TRUTH_KEY = "truth"  # the per-step ground truth in an emitted row, dropped when finalised
+LABEL_KEY = "label_disp"  # DAgger: the expert's plan at the row's state, which becomes its target
 TRUTH_FIELDS = ("ids", "classes", "position", "heading", "length", "width", "speed")
 
 
@@ -118,9 +123,11 @@ def finalise_targets(rows: Iterable[Mapping[str, Any]]) -> list[dict[str, Any]]:
             truths = [rows[steps[step + k]][TRUTH_KEY] if valid[k - 1] else None
                       for k in range(1, S.PLAN_STEPS + 1)]
             where = f"row (step={step}, agent={agent!r})"
-            final = {key: value for key, value in row.items() if key != TRUTH_KEY}
+            final = {key: value for key, value in row.items() if key not in (TRUTH_KEY, LABEL_KEY)}
+            final["future_boxes"] = future_boxes(truths, int(row["ego_id"]), where)
+            if LABEL_KEY in row:  # a DAgger row: the expert's plan at this state is the target
+                disp, valid = np.asarray(row[LABEL_KEY], dtype=np.float32), np.ones(S.PLAN_STEPS, dtype=bool)
             final["target_disp"] = disp
             final["target_valid"] = valid
-            final["future_boxes"] = future_boxes(truths, int(row["ego_id"]), where)
             out[i] = final
     return out  # type: ignore[return-value]

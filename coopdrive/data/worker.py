@@ -21,7 +21,7 @@ from coopdrive.data.manifest import ShardRecord
 from coopdrive.data.rows import RowError, check_row, rows_to_table
 from coopdrive.data.shards import write_shard
 from coopdrive.data.sources import EpisodeSource, EpisodeSpec
-from coopdrive.data.targets import TRUTH_KEY, finalise_targets
+from coopdrive.data.targets import LABEL_KEY, TRUTH_KEY, finalise_targets
 
 
 class CollectionStopped(Exception):
@@ -87,7 +87,7 @@ def run_episode(source: EpisodeSource, spec: EpisodeSpec, camera_shape: tuple[in
     for row in source(spec):
         t1 = time.perf_counter()
         source_s += t1 - t0
-        check_row(row, camera_shape, final=False, extra=(TRUTH_KEY,))
+        check_row(row, camera_shape, final=False, extra=(TRUTH_KEY, LABEL_KEY))
         _check_identity(row, spec)
         rows.append(row)
         if _should_stop(stop):

@@ -44,3 +44,32 @@ def test_replay_with_the_logged_budget_reproduces_the_online_tokens(env_log):
         filled += int(a["v2x_mask"].sum())
     assert filled > 0
     assert sum(int(tight[i]["v2x_mask"].sum()) for i in range(len(tight))) < filled
+
+
+def test_dagger_rows_take_the_experts_plan_at_the_visited_state_as_their_target(tmp_path):
+    from coopdrive.data.env_source import EnvEpisodeSource
+    from coopdrive.environment.parallel import CoopDriveEnv
+    from coopdrive.policies import make_agent
+    from coopdrive.policies.team import PolicyTeam
+
+    scenario, overrides = "intersection-ego", ("world.duration_s=6",)
+    resolved = get_source(scenario, "constant-velocity", "rsu-none")
+    specs = plan_specs(scenario, resolved.config, episodes=1, base_seed=3)
+    source = EnvEpisodeSource(scenario, "constant-velocity", "rsu-none", overrides, expert_labels=True)
+    collect(tmp_path, source, specs, workers=1, progress=False)
+    ds = LogDataset(tmp_path, split="all")
+    steps = [ds.extras(i)["step"] for i in range(len(ds))]
+    assert len(ds) == 12 and steps == list(range(12))  # labels make every row complete, to the episode's end
+
+    # the same episode driven by hand: the expert's plan at each state is the row's target
+    env = CoopDriveEnv(scenario, overrides=overrides, expert=make_agent("expert", role="ego").env_expert())
+    team = PolicyTeam(env, "constant-velocity", "rsu-none")
+    obs, infos = team.reset(specs[0].seed)
+    labels = []
+    while env.agents:
+        labels.append(infos["ego_0"]["expert_plan"])
+        obs, _, _, _, infos = env.step(team.actions(obs))
+    for i, step in enumerate(steps):
+        np.testing.assert_array_equal(ds[i]["disp"].numpy(), labels[step])
+    # and they are not the constant-velocity ego's own future, which goes straight on
+    assert any(not np.allclose(ds[i]["disp"].numpy(), ds[0]["disp"].numpy()) for i in range(len(ds)))
