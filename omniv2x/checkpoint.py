@@ -11,6 +11,10 @@ planner the config describes, built on torch's meta device (shapes only, no memo
 only then is the planner built and the weights read, and every weight must be finite.
 So a 1 KB config that asks for a huge planner is refused in milliseconds. Every
 problem is a :class:`CheckpointError` naming the file.
+
+`init_from_checkpoint` is the fine-tuning entry: it copies every weight a checkpoint has
+into a planner built for a richer task (e.g. pretrained ego-only, fine-tuned with the MAP
+encoder) and reports which modules start fresh.
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ from __future__ import annotations
 import json
 import math
 import os
+from dataclasses import dataclass
 from pathlib import Path
 
 import torch
@@ -184,3 +189,72 @@ def load_planner(path: str | os.PathLike, config: str | PlannerConfig | dict | N
     model = build_planner(saved_cfg, kind=saved_kind, backbone=backbone)
     model.load_state_dict(state, strict=True)
     return model.eval()
+
+
+@dataclass(frozen=True)
+class InitReport:
+    """What `init_from_checkpoint` did.
+
+    loaded: state keys copied from the checkpoint (the normaliser's `normalizer.mean` and
+    `normalizer.std` among them). fresh: the model's modules (or single tensors) the
+    checkpoint lacks, which keep their fresh initialisation; each is the shortest dotted
+    prefix all of whose tensors are fresh, e.g. "context.lane_decoder". unused: checkpoint
+    tensors the model has no place for (e.g. the map encoder, loading into a model
+    without use_map).
+    """
+
+    loaded: list[str]
+    fresh: list[str]
+    unused: list[str]
+
+
+def _fresh_prefixes(fresh: set[str], all_keys: list[str]) -> list[str]:
+    """The shortest dotted prefixes that cover `fresh` and nothing else of `all_keys`."""
+    out: set[str] = set()
+    for key in fresh:
+        parts = key.split(".")
+        for n in range(1, len(parts) + 1):
+            prefix = ".".join(parts[:n])
+            under = [k for k in all_keys if k == prefix or k.startswith(prefix + ".")]
+            if all(k in fresh for k in under):
+                out.add(prefix)
+                break
+    return sorted(out)
+
+
+def init_from_checkpoint(model: PlannerBase, path: str | os.PathLike) -> InitReport:
+    """Copy into `model` every weight and buffer of the checkpoint folder `path` it has a
+    place for (the displacement normaliser included), leaving the rest freshly initialised.
+
+    For fine-tuning from a planner trained on less (no MAP, no V2X). A tensor of the same
+    name but another shape is a CheckpointError naming each such key with both shapes (a
+    different d_model, horizon, ...); so is a checkpoint with no tensor in common.
+    """
+    from safetensors import SafetensorError
+    from safetensors.torch import load_file
+
+    read_config(path)  # a readable planner checkpoint, whatever its config
+    file = Path(path) / WEIGHTS_FILE
+    saved = read_weight_shapes(path)
+    own = model.state_dict()
+    wrong = sorted(k for k in set(saved) & set(own) if saved[k] != tuple(own[k].shape))
+    if wrong:
+        lines = "\n".join(f"  {k}: checkpoint {list(saved[k])}, model {list(own[k].shape)}" for k in wrong)
+        raise CheckpointError(f"{path}: {len(wrong)} tensor(s) differ in shape from the model:\n{lines}")
+    loaded = sorted(set(saved) & set(own))
+    if not loaded:
+        raise CheckpointError(f"{path}: the checkpoint shares no tensor name with the model "
+                              f"(checkpoint has {sorted(saved)[:5]}..., model {sorted(own)[:5]}...)")
+    try:
+        state = load_file(str(file))
+    except (SafetensorError, OSError) as err:
+        raise CheckpointError(f"{file}: unreadable weights ({err})") from None
+    not_finite = sorted(k for k in loaded if state[k].is_floating_point() and not torch.isfinite(state[k]).all())
+    if not_finite:
+        raise CheckpointError(f"{file}: tensor(s) {not_finite[:6]} hold NaN or inf")
+    with torch.no_grad():
+        for key in loaded:
+            own[key].copy_(state[key])  # state_dict() tensors share storage with the model
+    fresh = set(own) - set(saved)
+    return InitReport(loaded=loaded, fresh=_fresh_prefixes(fresh, list(own)),
+                      unused=sorted(set(saved) - set(own)))

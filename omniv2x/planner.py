@@ -49,6 +49,11 @@ class PlannerBase(nn.Module, abc.ABC):
         """Fit the displacement statistics on training targets (N, H, 2), metres."""
         self.normalizer.fit(disp)
 
+    @property
+    def normalizer_fitted(self) -> bool:
+        """Whether `fit_normalizer` (or a loaded checkpoint) has set the target statistics."""
+        return self.normalizer.fitted
+
     def encode(self, batch: dict) -> Context:
         return self.context(batch)
 

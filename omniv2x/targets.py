@@ -29,7 +29,8 @@ def waypoints_to_displacements(waypoints: torch.Tensor) -> torch.Tensor:
 class DisplacementNormalizer(nn.Module):
     """Per-(step, axis) standardisation of displacements; stats are checkpointed buffers.
 
-    Before `fit` the statistics are the identity (mean 0 m, std 1 m).
+    Before `fit` the statistics are the identity (mean 0 m, std 1 m); `fitted` tells the
+    two apart.
     """
 
     def __init__(self, horizon: int, min_std: float) -> None:
@@ -37,6 +38,16 @@ class DisplacementNormalizer(nn.Module):
         self.min_std = min_std  # m
         self.register_buffer("mean", torch.zeros(horizon, 2))  # (H, 2) m
         self.register_buffer("std", torch.ones(horizon, 2))  # (H, 2) m
+
+    @property
+    def fitted(self) -> bool:
+        """False while the statistics are still the identity (mean 0 m, std 1 m everywhere).
+
+        Read from the buffers rather than kept as a flag, so a checkpoint saved before this
+        property existed answers the same; fitted statistics of real driving are never
+        exactly the identity (the forward displacement alone has a non-zero mean).
+        """
+        return not (bool((self.mean == 0).all()) and bool((self.std == 1).all()))
 
     @torch.no_grad()
     def fit(self, disp: torch.Tensor) -> None:
