@@ -246,10 +246,10 @@ class EMA:
     def update(self, model: nn.Module) -> None:
         d = self.decay_at(self.updates)
         source = dict(model.named_parameters())
-        for name, shadow in self.model.named_parameters():
-            live = source[name]
-            if live.requires_grad:
-                shadow.lerp_(live.detach(), 1.0 - d)  # shadow + (1 - d)(live - shadow)
+        pairs = [(shadow, source[name].detach()) for name, shadow in self.model.named_parameters()
+                 if source[name].requires_grad]
+        if pairs:  # shadow + (1 - d)(live - shadow), one fused call over every tensor
+            torch._foreach_lerp_([s for s, _ in pairs], [w for _, w in pairs], 1.0 - d)
         live_buffers = dict(model.named_buffers())
         for name, shadow in self.model.named_buffers():
             shadow.copy_(live_buffers[name])
