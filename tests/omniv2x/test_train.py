@@ -308,3 +308,19 @@ def test_a_sigkilled_run_resumes_bit_exactly(tmp_path):
     for name in ("model.safetensors", "ema.safetensors"):
         assert_same_weights(weights(whole.state, name), weights(resumed.state, name))
     assert [int(r["step"]) for r in read_csv(resumed.metrics_csv)] == list(range(1, 13))
+
+
+@pytest.mark.slow
+def test_the_training_benchmark_quick_json_report():
+    import json
+
+    done = subprocess.run([sys.executable, str(REPO / "benchmarks" / "train.py"), "--quick", "--json", "--threads", "1"],
+                          capture_output=True, text=True, timeout=300, check=False)
+    assert done.returncode == 0, done.stderr[-2000:]
+    report = json.loads(done.stdout.strip().splitlines()[-1])
+    assert report["command"] == "benchmarks/train.py" and report["preset"] == "small"
+    assert [r["mode"] for r in report["rows"]] == ["cached camera_features", "camera through the backbone"]
+    assert report["cached_over_backbone"] == pytest.approx(
+        report["rows"][0]["samples_per_s"] / report["rows"][1]["samples_per_s"])
+    # the cached features are the backbone's own output: both sides train the same planner
+    assert report["rows"][0]["final_loss"] == pytest.approx(report["rows"][1]["final_loss"], rel=1e-4)
