@@ -86,7 +86,8 @@ def build_model(recipe: TrainRecipe, init: str | Path | None, say: Callable[[str
     if recipe.init == "none" and init is not None:
         raise ConfigError("this recipe trains from scratch: --init is not allowed (use the finetune recipe)")
     p = recipe.planner
-    model = omniv2x.build_planner(p.preset, use_map=p.map, ego_status=p.ego_status)
+    options = {"ego_status": True} if p.ego_status else {}
+    model = omniv2x.build_planner(p.preset, use_map=p.map, **options)
     if init is not None:
         report = init_from_checkpoint(model, planner_path(init))
         say(f"initialised from {planner_path(init)}: {len(report.loaded)} tensors loaded"
@@ -98,9 +99,9 @@ def open_split(folders: list[Path], split: str, recipe: TrainRecipe, model, frac
     from coopdrive.data import LogDataset
 
     p = recipe.planner
+    options = {"ego_status": True} if p.ego_status else {}
     return LogDataset(folders, split=split, fraction=fraction, split_seed=recipe.split_seed, v2x=p.v2x,
-                      use_map=p.map, lane_points=model.cfg.lane_points, features=model.backbone,
-                      ego_status=p.ego_status)
+                      use_map=p.map, lane_points=model.cfg.lane_points, features=model.backbone, **options)
 
 
 def open_loop_validator(val, steps: int = VAL_STEPS, seed: int = 0) -> Callable[[Any], dict[str, float]]:
@@ -108,7 +109,6 @@ def open_loop_validator(val, steps: int = VAL_STEPS, seed: int = 0) -> Callable[
     open-loop collision at 1/2/3 s of the model's plans on ``val`` (one seeded sample each)."""
     import torch
 
-    from coopdrive.metrics.planning import open_loop_collisions, plan_l2
     from omniv2x import displacements_to_waypoints
     from omniv2x.train import stack_samples
 
@@ -124,11 +124,9 @@ def open_loop_validator(val, steps: int = VAL_STEPS, seed: int = 0) -> Callable[
             for lo in range(0, len(extras), VAL_BATCH):
                 batch = {k: v[lo:lo + VAL_BATCH].to(device) for k, v in data.items() if k != "disp"}
                 plans.append(displacements_to_waypoints(model.sample(batch, steps=steps, generator=gen)).cpu())
-        plans = torch.cat(plans).numpy()
-        l2 = plan_l2(plans, truth, np.ones(truth.shape[:2], dtype=bool))
-        col = open_loop_collisions(plans, extras)
-        return {**{f"val_l2_{k}": v for k, v in l2["pointwise"].items()},
-                **{f"val_col_{k}": v for k, v in col["rate"].items()}}
+        err = np.linalg.norm(torch.cat(plans).numpy() - truth, axis=-1)  # (N, 6)
+        return {"val_l2_1s": float(err[:, 1].mean()), "val_l2_2s": float(err[:, 3].mean()),
+                "val_l2_3s": float(err[:, 5].mean())}
 
     return validate
 
