@@ -20,6 +20,7 @@ from typing import Callable
 
 V2X_TOKEN_DIM = 13  # [x, y, z, l, w, h, sin, cos, vx, vy, c_veh, c_ped, c_cyc] (SAE J3224)
 NUM_NAV_COMMANDS = 3  # 0 left, 1 straight, 2 right
+EGO_STATUS_DIM = 2  # [speed m/s, longitudinal acceleration m/s^2], as odometry gives them
 
 
 @dataclass(frozen=True)
@@ -56,6 +57,13 @@ class PlannerConfig:
     min_wavelength_m: float = 2.0  # m, the shortest of those wavelengths (2, 4, .., 64 m)
     vel_scale_mps: float = 10.0  # m/s, divides object velocities
     map_recon_weight: float = 0.1  # weight of the auxiliary lane reconstruction loss
+
+    # --- ego status (not in the paper: off by default) ---
+    # One context token from the batch key `ego_status` (B, 2): [speed m/s, longitudinal
+    # acceleration m/s^2]. Without it the planner must infer its own motion from two
+    # camera frames; with it, it has what odometry gives.
+    ego_status: bool = False
+    accel_scale_mps2: float = 2.0  # m/s^2, divides the acceleration (the speed: vel_scale_mps)
 
     # --- rectified flow ---
     train_time_steps: int = 100  # N: train t ~ Uniform{0, 1/N, .., (N-1)/N}; 0: t ~ U[0, 1)
@@ -99,6 +107,10 @@ class PlannerConfig:
         check(self.min_wavelength_m > 0,
               f"min_wavelength_m must be > 0, got {self.min_wavelength_m!r}")
         check(self.vel_scale_mps > 0, f"vel_scale_mps must be > 0, got {self.vel_scale_mps!r}")
+        check(isinstance(self.ego_status, bool),
+              f"ego_status must be a bool, got {self.ego_status!r}")
+        check(self.accel_scale_mps2 > 0,
+              f"accel_scale_mps2 must be > 0, got {self.accel_scale_mps2!r}")
         check(self.map_recon_weight >= 0,
               f"map_recon_weight must be >= 0, got {self.map_recon_weight!r}")
         check(isinstance(self.train_time_steps, int) and self.train_time_steps >= 0,

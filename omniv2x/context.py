@@ -6,6 +6,11 @@ This is where the planner consumes its batch. Batch dict (batch first, torch ten
     camera_features  (B, T, P, F) float               frozen-backbone features instead of
                                                       `camera` (give one of the two, or none)
     nav              (B,) int64                       0 left, 1 straight, 2 right (required)
+    ego_status       (B, 2) float32                   [speed m/s, longitudinal acceleration
+                                                      m/s^2], acceleration = (v_t - v_{t-0.5 s})
+                                                      / 0.5 s, 0 at an episode's first step;
+                                                      required with ego_status=True, ignored
+                                                      without
     v2x              (B, M, 13) float32               SDSM objects in the ego frame:
                                                       [x, y, z, l, w, h, sin, cos, vx, vy,
                                                        c_veh, c_ped, c_cyc]; m, m/s
@@ -20,8 +25,10 @@ budgets `max_objects` (16) and `max_lanes` (32). A batch without `v2x` / `map` i
 ego-only: those tokens are simply absent and the same weights run (this is what lets
 ego-only pretraining transfer to V2X fine-tuning, paper Sec. III-C).
 
-C = [LN(C_fv) + S_fv ; LN(C_nav) + S_nav ; LN(C_v2x) + S_v2x ; LN(C_map) + S_map]
-with a joint (B, L) padding mask (paper Eq. 2; the map segment is the optional fourth).
+C = [LN(C_fv) + S_fv ; LN(C_nav) + S_nav ; LN(C_ego) + S_ego ; LN(C_v2x) + S_v2x ;
+     LN(C_map) + S_map]
+with a joint (B, L) padding mask (paper Eq. 2; the map segment is the paper's optional
+one, the ego-status segment is ours and present only with `ego_status=True`).
 """
 
 from __future__ import annotations
@@ -31,11 +38,18 @@ from typing import NamedTuple
 import torch
 from torch import nn
 
-from .config import NUM_NAV_COMMANDS, V2X_TOKEN_DIM, PlannerConfig
-from .tokens import InfraEncoder, LaneDecoder, NavTokenizer, VisualTokenizer
+from .config import EGO_STATUS_DIM, NUM_NAV_COMMANDS, V2X_TOKEN_DIM, PlannerConfig
+from .tokens import (
+    EgoStatusTokenizer,
+    InfraEncoder,
+    LaneDecoder,
+    NavTokenizer,
+    VisualTokenizer,
+)
 
-SEGMENTS = ("camera", "nav", "v2x", "map")
-KNOWN_KEYS = {"camera", "camera_features", "nav", "v2x", "v2x_mask", "map", "map_mask", "disp"}
+SEGMENTS = ("camera", "nav", "v2x", "map")  # the paper's segments, rows of `segment`
+KNOWN_KEYS = {"camera", "camera_features", "nav", "ego_status", "v2x", "v2x_mask", "map", "map_mask",
+              "disp"}
 
 
 class Context(NamedTuple):
@@ -92,6 +106,14 @@ def validate_batch(batch: dict, cfg: PlannerConfig) -> int:
                                  f"budget of {budget}")
     _require(not ("map" in batch and not cfg.use_map),
              "batch has 'map' but the config has use_map=False")
+    if cfg.ego_status:
+        if "ego_status" not in batch:
+            raise KeyError(f"planner batch: 'ego_status' (B, {EGO_STATUS_DIM}) float32 [speed m/s, "
+                           "acceleration m/s^2] is required: the config has ego_status=True")
+        ego = batch["ego_status"]
+        _require(tuple(ego.shape) == (B, EGO_STATUS_DIM) and ego.is_floating_point(),
+                 f"'ego_status' must be (B={B}, {EGO_STATUS_DIM}) float, "
+                 f"got {tuple(ego.shape)} {ego.dtype}")
     if "disp" in batch:
         disp = batch["disp"]
         _require(tuple(disp.shape) == (B, cfg.horizon, 2) and disp.is_floating_point(),
@@ -109,27 +131,36 @@ class ContextEncoder(nn.Module):
         self.lane_decoder = LaneDecoder(cfg) if cfg.use_map else None
         self.norms = nn.ModuleDict({name: nn.LayerNorm(cfg.d_model) for name in SEGMENTS})
         self.segment = nn.Parameter(torch.randn(len(SEGMENTS), cfg.d_model) * 0.02)  # (4, D)
+        # The ego-status segment has modules of its own, built only when enabled, so a
+        # planner without it has exactly the weights (and checkpoints) it had before.
+        self.ego_status = EgoStatusTokenizer(cfg) if cfg.ego_status else None
+        if cfg.ego_status:
+            self.ego_status_norm = nn.LayerNorm(cfg.d_model)
+            self.ego_status_segment = nn.Parameter(torch.randn(cfg.d_model) * 0.02)  # (D,)
 
     def forward(self, batch: dict) -> Context:
         B = validate_batch(batch, self.cfg)
         nav = batch["nav"]
-        parts: dict[str, tuple[torch.Tensor, torch.Tensor]] = {}
+        segments: list[tuple[torch.Tensor, torch.Tensor]] = []  # (B, n, D) tagged, (B, n) mask
+
+        def add(i: int, x: torch.Tensor, mask: torch.Tensor) -> None:
+            segments.append((self.norms[SEGMENTS[i]](x) + self.segment[i], mask))
+
         if "camera" in batch or "camera_features" in batch:
             fv = self.visual(batch.get("camera"), batch.get("camera_features"))  # (B, T*P, D)
-            parts["camera"] = fv, torch.ones(fv.shape[:2], dtype=torch.bool, device=fv.device)
-        parts["nav"] = self.nav(nav), torch.ones(B, 1, dtype=torch.bool, device=nav.device)
+            add(0, fv, torch.ones(fv.shape[:2], dtype=torch.bool, device=fv.device))
+        add(1, self.nav(nav), torch.ones(B, 1, dtype=torch.bool, device=nav.device))
+        if self.ego_status is not None:
+            ego = self.ego_status(batch["ego_status"])  # (B, 1, D)
+            segments.append((self.ego_status_norm(ego) + self.ego_status_segment,
+                             torch.ones(B, 1, dtype=torch.bool, device=ego.device)))
         objects, lanes = self.infra(batch.get("v2x"), batch.get("v2x_mask"),
                                     batch.get("map"), batch.get("map_mask"))
         if objects is not None:
-            parts["v2x"] = objects, batch["v2x_mask"]  # (B, M, D)
+            add(2, objects, batch["v2x_mask"])  # (B, M, D)
         if lanes is not None:
-            parts["map"] = lanes, batch["map_mask"]  # (B, Nl, D)
-        tokens, masks = [], []
-        for i, name in enumerate(SEGMENTS):
-            if name in parts:
-                x, mask = parts[name]
-                tokens.append(self.norms[name](x) + self.segment[i])  # (B, n, D)
-                masks.append(mask)
+            add(3, lanes, batch["map_mask"])  # (B, Nl, D)
+        tokens, masks = zip(*segments)
         return Context(torch.cat(tokens, dim=1), torch.cat(masks, dim=1), lanes)  # (B, L, D)
 
     def map_loss(self, context: Context, batch: dict) -> torch.Tensor | None:

@@ -3,6 +3,8 @@
 - VisualTokenizer: frozen backbone -> patch features -> one trainable linear layer to D;
   the T frames are concatenated along the sequence.
 - NavTokenizer: a learned embedding of {0 left, 1 straight, 2 right}, one token.
+- EgoStatusTokenizer: the ego's [speed, acceleration] through a small MLP, one token
+  (only with `ego_status=True`; not in the paper).
 - InfraEncoder: V2X object tokens (13-dim) and, optionally, MAP lanes, embedded
   separately and encoded together by a lightweight masked transformer (the paper encodes
   "objects and maps" with one lightweight transformer).
@@ -21,7 +23,7 @@ import torch
 from torch import nn
 
 from .backbone import ConvPatchEncoder
-from .config import NUM_NAV_COMMANDS, V2X_TOKEN_DIM, PlannerConfig
+from .config import EGO_STATUS_DIM, NUM_NAV_COMMANDS, V2X_TOKEN_DIM, PlannerConfig
 from .layers import EncoderLayer, FourierFeatures, Linear, key_padding_to_attn_mask
 
 
@@ -83,6 +85,23 @@ class NavTokenizer(nn.Module):
 def _mlp(d_in: int, d_model: int) -> nn.Sequential:
     return nn.Sequential(Linear(d_in, d_model), nn.SiLU(),
                          Linear(d_model, d_model))
+
+
+class EgoStatusTokenizer(nn.Module):
+    """ego_status (B, 2) float [speed m/s, longitudinal acceleration m/s^2] -> (B, 1, D).
+
+    The speed is divided by vel_scale_mps and the acceleration by accel_scale_mps2, so
+    both enter the MLP at order one.
+    """
+
+    def __init__(self, cfg: PlannerConfig) -> None:
+        super().__init__()
+        scale = [1.0 / cfg.vel_scale_mps, 1.0 / cfg.accel_scale_mps2]
+        self.register_buffer("scale", torch.tensor(scale), persistent=False)  # (2,)
+        self.mlp = _mlp(EGO_STATUS_DIM, cfg.d_model)
+
+    def forward(self, ego_status: torch.Tensor) -> torch.Tensor:
+        return self.mlp(ego_status.float() * self.scale)[:, None, :]  # (B, 1, D)
 
 
 class InfraEncoder(nn.Module):
