@@ -9,6 +9,8 @@ from coopdrive.data import schema as S
 from coopdrive.sim.config import WorldConfig
 from coopdrive.v2x.config import TokenConfig
 from coopdrive.v2x.tokens import TOKEN_DIM
+from coopdrive.environment.ego_status import EGO_STATUS_DIM
+from omniv2x.config import EGO_STATUS_DIM as PLANNER_EGO_STATUS_DIM
 from omniv2x.config import V2X_TOKEN_DIM, PlannerConfig
 
 
@@ -24,6 +26,7 @@ def test_omniv2x_keeps_its_own_copies_and_they_agree():
     cfg = PlannerConfig()
     assert cfg.horizon == C.PLAN_STEPS
     assert V2X_TOKEN_DIM == TOKEN_DIM
+    assert PLANNER_EGO_STATUS_DIM == EGO_STATUS_DIM
     assert cfg.max_objects == TokenConfig().max_tokens
     assert cfg.max_lanes == C.MAP_LANES
 

@@ -8,6 +8,9 @@ omniv2x/context.py wants it, batch dimension left to the DataLoader:
     v2x, v2x_mask    (16, 13) float32, (16,) bool   only if the log has V2X (v2x=None) or v2x=True;
                                                     ego-only rows then get an all-False mask
     map, map_mask    (32, Np, 2) float32, (32,) bool  only with use_map=True; Np = lane_points or 20
+    ego_status       (2,) float32              only with ego_status=True: [speed m/s, acceleration
+                                               m/s^2] from speed_mps and the previous step's row
+                                               (coopdrive/environment/ego_status.py)
     disp             (6, 2) float32            realised future step-wise displacements, ego frame
 
 Rows whose 3 s future runs past the episode's end (``target_valid`` not all True) are
@@ -38,6 +41,7 @@ from coopdrive.data.replay import ReplayOptions, move_lanes, move_tokens, noisy_
 from coopdrive.data.rows import camera_to_numpy, fixed_to_numpy, struct_list_to_numpy
 from coopdrive.data.shards import CorruptShardError, check_camera_layout, check_shard, read_shard
 from coopdrive.data.splits import DEFAULT_PROPORTIONS, select_episodes
+from coopdrive.environment.ego_status import ego_status_of_rows
 
 _EXTRA_COLUMNS = ("speed_mps", "ego_id", "ego_size", "route", "drivable_ref", "future_boxes")
 
@@ -61,6 +65,7 @@ class _Shard:
     lanes: np.ndarray | None  # (n, 32, 20, 2) float32 with use_map
     lane_mask: np.ndarray | None  # (n, 32) bool
     tracks: tuple | None  # struct_list_to_numpy of rsu_tracks, when the channel is replayed
+    ego_status: np.ndarray | None = None  # (n, 2) float32 with ego_status=True
 
 
 def resample_lanes(lanes: np.ndarray, mask: np.ndarray, points: int) -> np.ndarray:
@@ -89,7 +94,9 @@ class LogDataset(Dataset):
     the V2X tokens (and with localisation noise the MAP lanes) from the logged track
     lists and poses, seeded by ``seed`` (see coopdrive/data/replay.py). ``features``:
     a frozen backbone module; its feature cache is made if needed and ``camera_features``
-    replaces ``camera``.
+    replaces ``camera``. ``ego_status``: add the ego's [speed, acceleration] (the env's
+    ``observe_ego_status`` observation, computed from the shard's ``speed_mps`` over all its
+    rows, so a row's predecessor counts even when it is not an item).
     """
 
     def __init__(self, root: str | Path | Sequence[str | Path], split: str = "train", fraction: float = 1.0, *,
@@ -99,7 +106,7 @@ class LogDataset(Dataset):
                  budget_bytes_per_s: float | None = None, latency_s: float | None = None,
                  object_dropout: float = 0.0, detection_noise_m: float = 0.0,
                  localisation_noise: tuple[float, float] | None = None, seed: int = 0,
-                 skip_corrupt: bool = False) -> None:
+                 skip_corrupt: bool = False, ego_status: bool = False) -> None:
         roots = [root] if isinstance(root, (str, Path)) else list(root)
         if not roots:
             raise ValueError("LogDataset needs at least one log folder")
@@ -108,6 +115,7 @@ class LogDataset(Dataset):
         self.roots = [Path(r) for r in roots]
         self.split, self.fraction = split, fraction
         self.use_map, self.lane_points = use_map, lane_points
+        self.ego_status = ego_status
         self.options = ReplayOptions(budget_bytes_per_s, latency_s, object_dropout, detection_noise_m,
                                      None if localisation_noise is None else tuple(localisation_noise), seed)
         self.manifests: list[Manifest] = [load_manifest(r) for r in self.roots]
@@ -159,6 +167,8 @@ class LogDataset(Dataset):
             columns += ["map_lanes", "map_mask"]
         if self.options.reruns_channel:
             columns.append("rsu_tracks")
+        if self.ego_status:
+            columns.append("speed_mps")
         try:
             check_shard(folder, record, camera_shape=m.camera_shape)
             table = read_shard(folder, record, columns)
@@ -178,8 +188,15 @@ class LogDataset(Dataset):
         if self.use_map:
             lanes, _ = fixed_to_numpy(table["map_lanes"], (S.MAP_LANES, S.MAP_POINTS, 2))
             lane_mask, _ = fixed_to_numpy(table["map_mask"], (S.MAP_LANES,))
+        ego_status = None
+        if self.ego_status:
+            try:
+                ego_status = ego_status_of_rows(table["episode"].to_numpy(), table["agent"].to_pylist(),
+                                                table["step"].to_numpy(), table["speed_mps"].to_numpy())
+            except ValueError as e:
+                raise ValueError(f"{folder / record.file}: {e}") from None
         return _Shard(
-            root=root, record=record,
+            root=root, record=record, ego_status=ego_status,
             ids={k: table[k].to_numpy() for k in ("episode", "seed", "step", "time_s")}
             | {"agent": np.array(table["agent"].to_pylist(), dtype=object)},
             nav=table["nav"].to_numpy(), disp=fixed_to_numpy(table["target_disp"], (S.PLAN_STEPS, 2))[0],
@@ -256,6 +273,8 @@ class LogDataset(Dataset):
                 lanes = resample_lanes(lanes, lane_mask, self.lane_points)
             out["map"] = torch.from_numpy(np.array(lanes, dtype=np.float32))  # (Nl, Np, 2)
             out["map_mask"] = torch.from_numpy(np.array(lane_mask, dtype=bool))  # (Nl,)
+        if self.ego_status:
+            out["ego_status"] = torch.from_numpy(sh.ego_status[row].copy())  # (2,)
         out["disp"] = torch.from_numpy(sh.disp[row].copy())  # (6, 2)
         return out
 

@@ -22,6 +22,7 @@ from coopdrive.data import schema as S
 from coopdrive.data.emit import merge_tracks
 from coopdrive.data.sources import EpisodeSpec, ResolvedSource, register_source
 from coopdrive.conventions import ROUTE_SPACING_M
+from coopdrive.environment.ego_status import ego_speed_mps
 from coopdrive.environment.parallel import CoopDriveEnv
 from coopdrive.policies import load_agent_spec
 from coopdrive.policies.team import PolicyTeam
@@ -69,7 +70,7 @@ class EnvEpisodeSource:
             "time_s": float(snap.time_s), "camera": obs["camera"], "nav": int(obs["nav"]),
             "pose_true": np.array([*snap.position[row], snap.heading[row]], dtype=np.float64),
             "pose_gnss": np.array([*ob.fix.position, ob.fix.heading], dtype=np.float64),
-            "speed_mps": float(np.hypot(*snap.velocity[row])), "ego_id": int(snap.ids[row]),
+            "speed_mps": ego_speed_mps(snap, row), "ego_id": int(snap.ids[row]),
             "ego_size": np.asarray(env.scenario.egos[i].size_m[:2], dtype=np.float32),
             "route": route.pose_at(s)[0].astype(np.float32), "drivable_ref": f"{spec.scenario}/{spec.seed}",
             "truth": snap,

@@ -32,6 +32,7 @@ from pettingzoo import ParallelEnv
 from coopdrive.conventions import (FRAME_DT_S, MAP_LANES, MAP_POINTS, PLAN_STEPS, ROUTE_AHEAD_POINTS,
                                    ROUTE_SPACING_M)
 from coopdrive.environment.context import EgoContext, VisibleObjects
+from coopdrive.environment.ego_status import EGO_STATUS_DIM, ego_speed_mps, ego_status
 from coopdrive.geometry import box_corners, rotate, world_to_frame, wrap_angle
 from coopdrive.environment.broadcast import ego_bsm, map_message
 from coopdrive.environment.checks import checked_action, checked_seed
@@ -71,7 +72,9 @@ class CoopDriveEnv(ParallelEnv):
 
     Keyword options: ``render_mode`` ("rgb_array" or None); ``observe_speed`` (add the
     ego's true speed to its observation; off by default, as in the paper, to avoid the
-    kinematic shortcut); ``expert`` (a privileged planner with ``plan(world, i, snap)``
+    kinematic shortcut); ``observe_ego_status`` (add ``ego_status``, the ego's [speed,
+    acceleration] as odometry gives them, defined in :mod:`.ego_status`; off by default
+    for the same reason); ``expert`` (a privileged planner with ``plan(world, i, snap)``
     whose plan goes into ``infos[ego]["expert_plan"]``); ``overrides`` (``--set``
     strings for the scenario).
     """
@@ -79,13 +82,15 @@ class CoopDriveEnv(ParallelEnv):
     metadata = {"name": "coopdrive_v0", "render_modes": ["rgb_array"], "render_fps": 2, "is_parallelizable": True}
 
     def __init__(self, scenario: str | ScenarioConfig = "intersection-occluded", *, render_mode: str | None = None,
-                 observe_speed: bool = False, expert=None, overrides: tuple[str, ...] = ()):
+                 observe_speed: bool = False, observe_ego_status: bool = False, expert=None,
+                 overrides: tuple[str, ...] = ()):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode={render_mode!r} is not supported; use 'rgb_array' or None")
         self.scenario = scenario if isinstance(scenario, ScenarioConfig) else load_scenario(scenario, overrides)
         sc = self.scenario
         self.render_mode = render_mode
         self.observe_speed = observe_speed
+        self.observe_ego_status = observe_ego_status
         self.expert = expert
         self.world = World(sc)
         self.ego_names = sc.ego_names
@@ -119,6 +124,9 @@ class CoopDriveEnv(ParallelEnv):
             }
             if self.observe_speed:
                 keys["speed"] = spaces.Box(0.0, 40.0, (1,), np.float32)
+            if self.observe_ego_status:
+                keys["ego_status"] = spaces.Box(np.array([0.0, -np.inf], np.float32), np.full(EGO_STATUS_DIM, np.inf,
+                                                np.float32), (EGO_STATUS_DIM,), np.float32)
             return spaces.Dict(keys)
         e = len(self.ego_names)
         return spaces.Dict({
@@ -164,6 +172,9 @@ class CoopDriveEnv(ParallelEnv):
             rs.scan(self.snapshot, self.rng_sense)
         self.progress = {n: self.world.ego_status(i).progress_m for i, n in enumerate(self.ego_names)}
         self.motion = {n: [self._speed_heading(i)] for i, n in enumerate(self.ego_names)}
+        # (this policy step's speed, the previous step's) per ego [m/s]: its ego status
+        self.ego_speeds = {n: (ego_speed_mps(self.snapshot, self.snapshot.ego_rows[i]), None)
+                           for i, n in enumerate(self.ego_names)}
         self._sense_egos()
         obs = {a: self._observe(a) for a in self.agents}
         infos = {a: self._info(a, dict.fromkeys(TERMS, 0.0), 0) for a in self.agents}
@@ -204,6 +215,9 @@ class CoopDriveEnv(ParallelEnv):
             self.motion[name] = self.motion[name][-1:]
         self.snapshot = self.world.step(plans, on_frame=on_frame)
         t1 = self.world.time_s
+        for i, name in enumerate(self.ego_names):
+            v = ego_speed_mps(self.snapshot, self.snapshot.ego_rows[i])
+            self.ego_speeds[name] = (v, self.ego_speeds[name][0])
         self._receive(t1)
         self._sense_egos()
         return self._outcome(sent_bytes)
@@ -321,7 +335,10 @@ class CoopDriveEnv(ParallelEnv):
         if agent in self.onboard:
             i = self.ego_names.index(agent)
             speed = self.world.ego_pose(i)[2] if self.observe_speed else None
-            return self.onboard[agent].observation(self.snapshot, int(self.world.nav_command(i)), speed)
+            obs = self.onboard[agent].observation(self.snapshot, int(self.world.nav_command(i)), speed)
+            if self.observe_ego_status:
+                obs["ego_status"] = ego_status(*self.ego_speeds[agent])  # (2,) float32
+            return obs
         live_routes = [self.world.route(i) for i in range(len(self.ego_names))]
         progress = np.array([self.progress[n] for n in self.ego_names])
         return self.roadside[agent].observation(self.world.time_s, self.ego_names, routes_ahead(live_routes, progress))

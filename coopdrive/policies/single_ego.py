@@ -21,9 +21,10 @@ class SingleEgoEnv(gymnasium.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 2}
 
     def __init__(self, scenario: str = "intersection-occluded", rsu: str = "risk", *,
-                 render_mode: str | None = None, observe_speed: bool = False, overrides: tuple[str, ...] = ()):
+                 render_mode: str | None = None, observe_speed: bool = False, observe_ego_status: bool = False,
+                 overrides: tuple[str, ...] = ()):
         self.multi = CoopDriveEnv(scenario, render_mode=render_mode, observe_speed=observe_speed,
-                                  overrides=tuple(overrides))
+                                  observe_ego_status=observe_ego_status, overrides=tuple(overrides))
         self.render_mode = render_mode
         self.learner = self.multi.ego_names[0]
         self.team = PolicyTeam(self.multi, "expert", rsu, learners=(self.learner,))  # the other egos and the RSUs
