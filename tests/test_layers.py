@@ -81,7 +81,7 @@ def _extra_import(graph: grimp.ImportGraph, importer: str, imported: str):
 def test_lint_imports_keeps_every_contract():
     exe = Path(sys.executable).with_name("lint-imports")
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    done = subprocess.run([str(exe), "--no-cache"], cwd=ROOT, env=env, capture_output=True, text=True, timeout=120)
+    done = subprocess.run([str(exe), "--no-cache"], check=False, cwd=ROOT, env=env, capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stdout + done.stderr
     assert f"{len(CONFIG['contracts'])} kept, 0 broken" in done.stdout
 
