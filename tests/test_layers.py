@@ -29,7 +29,7 @@ CONFIG = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["importlin
 # Lowest first, as in pyproject.toml.
 LAYERS_LOWEST_FIRST = [
     {"coopdrive.geometry", "coopdrive.config", "coopdrive.cli_args", "coopdrive.layout", "coopdrive.version",
-     "coopdrive.conventions"},
+     "coopdrive.conventions", "coopdrive.planner_inputs"},
     {"coopdrive.sim"},
     {"coopdrive.sensors"},
     {"coopdrive.tracking"},

@@ -10,6 +10,13 @@ omniv2x/context.py wants it, batch dimension left to the DataLoader:
     map, map_mask    (32, Np, 2) float32, (32,) bool  only with use_map=True; Np = lane_points or 20
     disp             (6, 2) float32            realised future step-wise displacements, ego frame
 
+The tensors are built by :func:`coopdrive.planner_inputs.planner_inputs`, as the gym's
+``omniv2x`` ego policy builds them from an observation. The V2X tokens pass through
+the on-board unit's self-echo rule (:func:`coopdrive.v2x.tokens.tokens_as_received`)
+on read, by ``self_echo`` ("drop", "keep"; default: the setting of the log's scenario,
+"drop" for logs recorded before the setting existed): dropping is idempotent, so a log
+recorded with "drop" reads the same, and one recorded with its echoes gets them dropped.
+
 Rows whose 3 s future runs past the episode's end (``target_valid`` not all True) are
 dropped: the planner's loss has no mask for them (``dropped_incomplete`` counts them).
 Identifiers and metric references of an item (poses, route, future boxes, ...) come
@@ -23,6 +30,7 @@ as views on Arrow buffers); about 75 KB per row with images, 25 KB with features
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,6 +46,11 @@ from coopdrive.data.replay import ReplayOptions, move_lanes, move_tokens, noisy_
 from coopdrive.data.rows import camera_to_numpy, fixed_to_numpy, struct_list_to_numpy
 from coopdrive.data.shards import CorruptShardError, check_camera_layout, check_shard, read_shard
 from coopdrive.data.splits import DEFAULT_PROPORTIONS, select_episodes
+from coopdrive.planner_inputs import planner_inputs, resample_lanes
+from coopdrive.v2x.config import TokenConfig
+from coopdrive.v2x.tokens import tokens_as_received
+
+__all__ = ["LogDataset", "resample_lanes"]
 
 _EXTRA_COLUMNS = ("speed_mps", "ego_id", "ego_size", "route", "drivable_ref", "future_boxes")
 
@@ -57,26 +70,12 @@ class _Shard:
     v2x: np.ndarray  # (n, 16, 13) float32, zeros where has_v2x is False
     v2x_mask: np.ndarray  # (n, 16) bool
     has_v2x: np.ndarray  # (n,) bool
+    ego_size: np.ndarray  # (n, 2) [m] length, width
+    tokens: TokenConfig  # the token settings its self-echo rule is read with
     camera: np.ndarray | None  # (n, T, C, H, W) uint8, None when features are used
     lanes: np.ndarray | None  # (n, 32, 20, 2) float32 with use_map
     lane_mask: np.ndarray | None  # (n, 32) bool
     tracks: tuple | None  # struct_list_to_numpy of rsu_tracks, when the channel is replayed
-
-
-def resample_lanes(lanes: np.ndarray, mask: np.ndarray, points: int) -> np.ndarray:
-    """(Nl, Np, 2) polylines -> (Nl, points, 2), evenly spaced by arc length; masked rows 0."""
-    out = np.zeros((lanes.shape[0], points, 2), dtype=np.float32)
-    u = np.linspace(0.0, 1.0, points)
-    for i in np.flatnonzero(mask):
-        seg = np.linalg.norm(np.diff(lanes[i], axis=0), axis=1)
-        s = np.concatenate([[0.0], np.cumsum(seg)])
-        if s[-1] <= 0:
-            out[i] = lanes[i, 0]
-            continue
-        s /= s[-1]
-        out[i, :, 0] = np.interp(u, s, lanes[i, :, 0])
-        out[i, :, 1] = np.interp(u, s, lanes[i, :, 1])
-    return out
 
 
 class LogDataset(Dataset):
@@ -89,7 +88,8 @@ class LogDataset(Dataset):
     the V2X tokens (and with localisation noise the MAP lanes) from the logged track
     lists and poses, seeded by ``seed`` (see coopdrive/data/replay.py). ``features``:
     a frozen backbone module; its feature cache is made if needed and ``camera_features``
-    replaces ``camera``.
+    replaces ``camera``. ``self_echo``: "drop" or "keep" the ego's own echo among its V2X
+    tokens (None: each log's scenario setting, "drop" if it has none).
     """
 
     def __init__(self, root: str | Path | Sequence[str | Path], split: str = "train", fraction: float = 1.0, *,
@@ -99,12 +99,16 @@ class LogDataset(Dataset):
                  budget_bytes_per_s: float | None = None, latency_s: float | None = None,
                  object_dropout: float = 0.0, detection_noise_m: float = 0.0,
                  localisation_noise: tuple[float, float] | None = None, seed: int = 0,
-                 skip_corrupt: bool = False) -> None:
+                 skip_corrupt: bool = False, self_echo: str | None = None) -> None:
         roots = [root] if isinstance(root, (str, Path)) else list(root)
         if not roots:
             raise ValueError("LogDataset needs at least one log folder")
         if lane_points is not None and lane_points < 2:
             raise ValueError(f"lane_points={lane_points!r} must be >= 2")
+        if self_echo not in (None, "drop", "keep"):
+            raise ValueError(f"self_echo={self_echo!r} is not allowed; expected 'drop', 'keep' or None "
+                             "(the log's scenario setting)")
+        self.self_echo = self_echo
         self.roots = [Path(r) for r in roots]
         self.split, self.fraction = split, fraction
         self.use_map, self.lane_points = use_map, lane_points
@@ -152,7 +156,7 @@ class LogDataset(Dataset):
     def _open_shard(self, root: int, m: Manifest, record: ShardRecord, skip_corrupt: bool) -> _Shard | None:
         folder = self.roots[root]
         columns = ["episode", "seed", "step", "agent", "time_s", "nav", "target_disp", "target_valid",
-                   "pose_true", "pose_gnss", "v2x_tokens", "v2x_mask"]
+                   "pose_true", "pose_gnss", "v2x_tokens", "v2x_mask", "ego_size"]
         if not self._use_features:
             columns.append("camera")
         if self.use_map:
@@ -187,6 +191,7 @@ class LogDataset(Dataset):
             pose_true=fixed_to_numpy(table["pose_true"], (S.POSE_DIM,))[0],
             pose_gnss=fixed_to_numpy(table["pose_gnss"], (S.POSE_DIM,))[0],
             v2x=v2x, v2x_mask=v2x_mask & has_v2x[:, None], has_v2x=has_v2x,
+            ego_size=fixed_to_numpy(table["ego_size"], (2,))[0], tokens=self._token_config(m, record.scenario),
             camera=None if self._use_features else camera_to_numpy(table["camera"], m.camera_shape),
             lanes=lanes, lane_mask=lane_mask,
             tracks=struct_list_to_numpy(table["rsu_tracks"]) if self.options.reruns_channel else None)
@@ -218,6 +223,14 @@ class LogDataset(Dataset):
             self._replayed[(si, episode)] = cached
         return cached[row]
 
+    def _token_config(self, m: Manifest, scenario: str) -> TokenConfig:
+        """The token settings of ``scenario`` in the log ``m`` (defaults for a log without
+        them), with the dataset's ``self_echo`` if it sets one."""
+        logged = dict(m.replay.get(scenario, {}).get("tokens", {}))
+        allowed = {k: v for k, v in logged.items() if k in ("self_echo", "self_echo_margin_m")}
+        config = TokenConfig(**allowed)
+        return config if self.self_echo is None else dataclasses.replace(config, self_echo=self.self_echo)
+
     def _context(self, sh: _Shard):
         from coopdrive.v2x.send_path import ReplayContext
 
@@ -235,27 +248,21 @@ class LogDataset(Dataset):
     def __getitem__(self, index: int) -> dict[str, torch.Tensor]:
         si, row = (int(v) for v in self._items[index])
         sh = self._shards[si]
-        out: dict[str, torch.Tensor] = {}
-        if self.features is not None:
-            feats = self.features[sh.root].get(sh.record.file, row)
-            out["camera_features"] = torch.from_numpy(np.array(feats))  # (T, P, F), copied off the memmap
-        else:
-            out["camera"] = torch.from_numpy(sh.camera[row].copy())  # (T, C, H, W) uint8
-        out["nav"] = torch.tensor(int(sh.nav[row]), dtype=torch.int64)
         tokens, mask, pose = sh.v2x[row], sh.v2x_mask[row], sh.pose_gnss[row]
         if self.options.active:
             tokens, mask, pose = self._replay(si, row)  # ego-only rows stay without tokens
-        if self.v2x:
-            out["v2x"] = torch.from_numpy(np.array(tokens, dtype=np.float32))  # (M, 13)
-            out["v2x_mask"] = torch.from_numpy(np.array(mask, dtype=bool))  # (M,)
+        tokens, mask = tokens_as_received(tokens, mask, *sh.ego_size[row], sh.tokens)
+        lanes = lane_mask = None
         if self.use_map:
             lanes, lane_mask = sh.lanes[row], sh.lane_mask[row]
             if self.options.localisation_noise is not None:
                 lanes = move_lanes(lanes, lane_mask, sh.pose_gnss[row], pose)
-            if self.lane_points is not None and self.lane_points != lanes.shape[1]:
-                lanes = resample_lanes(lanes, lane_mask, self.lane_points)
-            out["map"] = torch.from_numpy(np.array(lanes, dtype=np.float32))  # (Nl, Np, 2)
-            out["map_mask"] = torch.from_numpy(np.array(lane_mask, dtype=bool))  # (Nl,)
+        out = planner_inputs(None if self.features is not None else sh.camera[row], int(sh.nav[row]),
+                             v2x=tokens if self.v2x else None, v2x_mask=mask if self.v2x else None,
+                             lanes=lanes, lane_mask=lane_mask, lane_points=self.lane_points)
+        if self.features is not None:
+            feats = self.features[sh.root].get(sh.record.file, row)
+            out = {"camera_features": torch.from_numpy(np.array(feats)), **out}  # (T, P, F), copied off the memmap
         out["disp"] = torch.from_numpy(sh.disp[row].copy())  # (6, 2)
         return out
 

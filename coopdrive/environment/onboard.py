@@ -4,6 +4,11 @@ two-frame history, its GNSS, its radio inbox, and the observation its agent sees
 The ego knows the world only through these: SDSMs decoded from the bytes that reached
 it, placed in its frame with its own (noisy) GNSS pose; MAP lanes the same way; and
 the camera image, in which whatever hides behind a building or a truck is absent.
+
+The RSU tracks the ego as well and sends it back; with the scenario's
+``tokens.self_echo = "drop"`` (the default) the on-board unit recognises that echo, as a
+real one matching received objects against its own pose does, and leaves it out of
+``obs["v2x"]`` (:func:`coopdrive.v2x.tokens.drop_self_echo`).
 """
 
 from __future__ import annotations
@@ -23,15 +28,18 @@ from coopdrive.v2x.geodesy import GeoOrigin, Pose
 from coopdrive.v2x.mapdata import decode_map, lane_polylines
 from coopdrive.v2x.messages import MapMessage, Sdsm
 from coopdrive.v2x.sdsm import decode_sdsm
-from coopdrive.v2x.tokens import object_tokens
+from coopdrive.v2x.tokens import object_tokens, tokens_as_received
 
 
 
 class Onboard:
-    """An ego agent's sensors and inbox. ``name`` is its agent name (``ego_0``...)."""
+    """An ego agent's sensors and inbox. ``name`` is its agent name (``ego_0``...),
+    ``size_m`` its own (length, width) [m], what it matches its echo against."""
 
-    def __init__(self, name: str, gnss: GnssConfig, tokens: TokenConfig, origin: GeoOrigin, epoch):
+    def __init__(self, name: str, gnss: GnssConfig, tokens: TokenConfig, origin: GeoOrigin, epoch,
+                 size_m: tuple[float, float]):
         self.name = name
+        self.length_m, self.width_m = float(size_m[0]), float(size_m[1])
         self.gnss = Gnss(gnss, np.random.default_rng(0))
         self.token_config = tokens
         self.origin = origin
@@ -93,6 +101,7 @@ class Onboard:
         """The ego agent's observation at the snapshot's time (after :meth:`sense`)."""
         pose = Pose(float(self.fix.position[0]), float(self.fix.position[1]), float(self.fix.heading))
         v2x, mask, _ = object_tokens([m for _, m in self.inbox], pose, self.origin, snap.time_s, self.token_config, self.epoch)
+        v2x, mask = tokens_as_received(v2x, mask, self.length_m, self.width_m, self.token_config)
         if self.map is not None:
             lanes, lane_mask = lane_polylines(self.map, self.origin, pose, MAP_LANES, MAP_POINTS)
         else:

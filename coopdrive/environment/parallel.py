@@ -95,7 +95,8 @@ class CoopDriveEnv(ParallelEnv):
         self.origin = GeoOrigin(*sc.world.geo_origin_deg, sc.world.geo_origin_alt_m)
         epoch = sim_epoch(sc.sdsm)
         self.texture = GroundTexture(self.world.ground_map, sc.camera.ground_resolution_m)
-        self.onboard = {n: Onboard(n, sc.gnss, sc.tokens, self.origin, epoch) for n in self.ego_names}
+        self.onboard = {n: Onboard(n, sc.gnss, sc.tokens, self.origin, epoch, sc.egos[i].size_m[:2])
+                        for i, n in enumerate(self.ego_names)}
         self.roadside = {n: Roadside(n, k, cfg, sc.tracker, sc.sdsm, self.origin, self.world.occluders)
                          for k, (n, cfg) in enumerate(zip(self.rsu_names, sc.rsus))}
         self.map_frame = map_message(self.world.lane_map, self.origin) if sc.map_rate_hz > 0 and sc.rsus else None

@@ -34,6 +34,7 @@ from coopdrive.policies.prediction import Obstacles, constant_velocity
 from coopdrive.policies.registry import register
 from coopdrive.sim.truth import ObjectClass
 from coopdrive.v2x.tokens import TokenFeature as T
+from coopdrive.v2x.tokens import drop_self_echo
 
 
 __all__ = ["ConstantVelocity", "IdmCamera", "IdmV2x", "Expert", "ExpertParams", "EnvExpert", "IdmParams",
@@ -93,7 +94,8 @@ class V2xParams(IdmParams):
     """The shared planner's parameters plus how V2X objects join the camera's."""
 
     duplicate_m: float = 2.5  # [m] a V2X object this close to a camera object is the same road user
-    self_margin_m: float = 1.0  # [m] a V2X object overlapping the ego's box grown by this is the ego itself
+    # [m] a V2X object inside the ego's box grown by this is the ego itself (coopdrive.v2x.tokens.drop_self_echo)
+    self_margin_m: float = 1.0
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -113,20 +115,20 @@ class IdmV2x(IdmCamera):
 
     def obstacles(self, obs, ctx) -> Obstacles:
         camera = super().obstacles(obs, ctx)
-        tok = np.asarray(obs["v2x"], dtype=np.float64)[np.asarray(obs["v2x_mask"], dtype=bool)]  # (M, 13)
+        p = self.params
+        # the RSU tracks the ego too: its own echo goes, whatever the scenario's on-board unit did
+        tok, mask = drop_self_echo(np.asarray(obs["v2x"], dtype=np.float64), obs["v2x_mask"], ctx.length_m,
+                                   ctx.width_m, p.self_margin_m)
+        tok = tok[mask]  # (K, 13)
         if not len(tok):
             return camera
-        p = self.params
         xy = tok[:, [T.X, T.Y]]
-        # the RSU tracks the ego too: drop the ego's own echo
-        own = ((np.abs(xy[:, 0]) < ctx.length_m / 2 + p.self_margin_m)
-               & (np.abs(xy[:, 1]) < ctx.width_m / 2 + p.self_margin_m))
         seen = ctx.visible.position
         if len(seen):
             dup = np.hypot(*(xy[:, None] - seen[None]).transpose(2, 0, 1)).min(axis=1) < p.duplicate_m
         else:
             dup = np.zeros(len(tok), dtype=bool)
-        tok = tok[~own & ~dup]
+        tok = tok[~dup]
         if not len(tok):
             return camera
         heading = np.arctan2(tok[:, T.SIN_HEADING], tok[:, T.COS_HEADING])

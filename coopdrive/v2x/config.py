@@ -24,6 +24,7 @@ from coopdrive.config import check
 LossModel = Literal["none", "independent", "gilbert_elliott"]
 ContentLevel = Literal["minimal", "vehicle", "full"]
 EquipmentType = Literal["unknown", "rsu", "obu", "vru"]
+SelfEcho = Literal["drop", "keep"]
 
 
 def _prob(x: float) -> bool:
@@ -183,8 +184,16 @@ class TokenConfig:
     extrapolate: bool = True  # move each object by its velocity over the message age
     max_age_s: float = 1.5  # [s] objects older than this (reception time - measurement time) are dropped
     max_range_m: float = 200.0  # [m] objects farther than this from the receiver are dropped
+    # The RSU tracks the ego too and sends it back. "drop": the on-board unit recognises its
+    # own echo (a received object inside its own box grown by self_echo_margin_m, at its own
+    # GNSS pose), as a real OBU matching objects against its own pose does; "keep" leaves
+    # it in (the ego could then read its own speed from it: for studying that leak).
+    self_echo: SelfEcho = "drop"
+    self_echo_margin_m: float = 1.0  # [m] added to each side of the ego's box for that test
 
     def __post_init__(self) -> None:
         check(1 <= self.max_tokens <= 256, "max_tokens", self.max_tokens, "1..256")
+        check(self.self_echo in ("drop", "keep"), "self_echo", self.self_echo, "'drop' or 'keep'")
+        check(self.self_echo_margin_m >= 0, "self_echo_margin_m", self.self_echo_margin_m, ">= 0")
         check(0 < self.max_age_s <= 60, "max_age_s", self.max_age_s, "0 < max_age_s <= 60")
         check(self.max_range_m > 0, "max_range_m", self.max_range_m, "> 0 (inf allowed)")

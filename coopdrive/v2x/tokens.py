@@ -24,6 +24,10 @@ Rules (documented defaults):
 - the same (sender, objectID) seen in several messages keeps its newest measurement;
 - the ``max_tokens`` nearest objects are kept, nearest first; rows after them are
   zeros with ``mask`` False.
+
+The receiver's own echo (the RSU tracks the ego and sends it back) is recognised by
+:func:`drop_self_echo`, the one home of that rule: the environment's on-board unit,
+``LogDataset`` and the ``idm-v2x`` policy all call it.
 """
 
 from __future__ import annotations
@@ -145,3 +149,43 @@ def object_tokens(messages: Iterable[Sdsm], ego: Pose, origin: GeoOrigin, now_s:
         tokens[j] = token
         mask[j] = True
     return ObjectTokens(tokens, mask, tuple(k for k, _ in ordered))
+
+
+def self_echo_rows(tokens: np.ndarray, length_m: float, width_m: float, margin_m: float) -> np.ndarray:
+    """(M,) bool: rows of ``tokens`` (M, 13), receiver frame, whose position lies inside the
+    receiver's own box (``length_m`` x ``width_m``, centred on its origin, axes along its
+    frame) grown by ``margin_m`` on every side: the receiver itself, as the RSU saw it."""
+    x = np.asarray(tokens[:, TokenFeature.X], dtype=np.float64)
+    y = np.asarray(tokens[:, TokenFeature.Y], dtype=np.float64)
+    return (np.abs(x) < 0.5 * length_m + margin_m) & (np.abs(y) < 0.5 * width_m + margin_m)
+
+
+def drop_self_echo(tokens: np.ndarray, mask: np.ndarray, length_m: float, width_m: float,
+                   margin_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(tokens, mask)`` without the receiver's own echo: real rows inside its grown box
+    (:func:`self_echo_rows`) are removed, the others move up in their order (nearest
+    first) and the freed rows at the end are zeros with mask False.
+
+    ``tokens`` (M, 13) float, ``mask`` (M,) in the receiver frame of its own pose estimate;
+    returns copies of the same shapes and dtypes, ``mask`` as bool. Idempotent, so a log
+    whose tokens were filtered when they were recorded can be filtered again on read.
+    """
+    tokens = np.asarray(tokens)
+    mask = np.asarray(mask, dtype=bool)
+    keep = mask & ~self_echo_rows(tokens, length_m, width_m, margin_m)
+    out = np.zeros_like(tokens)
+    n = int(keep.sum())
+    out[:n] = tokens[keep]
+    out_mask = np.zeros(mask.shape, dtype=bool)
+    out_mask[:n] = True
+    return out, out_mask
+
+
+def tokens_as_received(tokens: np.ndarray, mask: np.ndarray, length_m: float, width_m: float,
+                       config: TokenConfig) -> tuple[np.ndarray, np.ndarray]:
+    """``(tokens, mask)`` as the on-board unit hands them on under ``config.self_echo``:
+    without the receiver's own echo ("drop", margin ``config.self_echo_margin_m``) or as
+    they came ("keep"; copies, mask bool)."""
+    if config.self_echo == "drop":
+        return drop_self_echo(tokens, mask, length_m, width_m, config.self_echo_margin_m)
+    return np.array(tokens), np.array(mask, dtype=bool)

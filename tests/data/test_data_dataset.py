@@ -107,3 +107,25 @@ def test_ego_only_logs_yield_ego_only_items(ego_only_log, v2x_log):
 def test_describe_counts(v2x_log):
     info = LogDataset(v2x_log, split="all").describe()
     assert info["samples"] == 96 and info["episodes"] == 12 and info["skipped_shards"] == 0
+
+
+def _echo_count(ds) -> int:
+    """Real tokens inside their ego's box grown by 1 m, over the dataset."""
+    from coopdrive.v2x.tokens import self_echo_rows
+
+    n = 0
+    for i in range(len(ds)):
+        item, length_width = ds[i], ds.extras(i)["ego_size"]
+        n += int((self_echo_rows(item["v2x"].numpy(), *length_width, 1.0) & item["v2x_mask"].numpy()).sum())
+    return n
+
+
+def test_the_ego_echo_is_dropped_on_read_even_from_a_log_that_kept_it(v2x_log):
+    # the synthetic source logs its tokens as decoded, echoes included (a log from before the setting)
+    kept = LogDataset(v2x_log, split="all", self_echo="keep")
+    dropped = LogDataset(v2x_log, split="all")  # the log's scenario has no setting: "drop"
+    assert _echo_count(kept) > 0 and _echo_count(dropped) == 0
+    a, b = kept[0], dropped[0]
+    assert b["v2x_mask"].dtype == torch.bool and int(b["v2x_mask"].sum()) <= int(a["v2x_mask"].sum())
+    with pytest.raises(ValueError, match="self_echo='maybe'"):
+        LogDataset(v2x_log, split="all", self_echo="maybe")

@@ -44,10 +44,13 @@ def test_full_dropout_and_long_latency_leave_nothing(v2x_log):
     assert not _tokens(LogDataset(v2x_log, split="all", latency_s=2.0))[1].any()
 
 
-def test_detection_noise_moves_objects_and_is_seeded(v2x_log, logged):
-    a = _tokens(LogDataset(v2x_log, split="all", detection_noise_m=1.0, seed=3))
-    b = _tokens(LogDataset(v2x_log, split="all", detection_noise_m=1.0, seed=3))
-    c = _tokens(LogDataset(v2x_log, split="all", detection_noise_m=1.0, seed=4))
+def test_detection_noise_moves_objects_and_is_seeded(v2x_log):
+    # the echo rule kept out: noise moves objects into and out of the ego's box, and the rows
+    # that close up behind a dropped one would no longer line up with the logged rows
+    logged = _tokens(LogDataset(v2x_log, split="all", self_echo="keep"))
+    a = _tokens(LogDataset(v2x_log, split="all", detection_noise_m=1.0, seed=3, self_echo="keep"))
+    b = _tokens(LogDataset(v2x_log, split="all", detection_noise_m=1.0, seed=3, self_echo="keep"))
+    c = _tokens(LogDataset(v2x_log, split="all", detection_noise_m=1.0, seed=4, self_echo="keep"))
     np.testing.assert_array_equal(a[0], b[0])
     both = a[1] & logged[1]
     shift = np.abs(a[0][..., :2] - logged[0][..., :2])[both]
