@@ -248,8 +248,13 @@ class FlowPlanner(PlannerBase):
                            device=plan.tokens.device)  # (B, H, 2)
 
     def sample(self, batch: dict, steps: int | None = None,
-               generator: torch.Generator | None = None, reuse_kv: bool = True) -> torch.Tensor:
+               generator: torch.Generator | None = None, reuse_kv: bool = True,
+               noise: torch.Tensor | None = None) -> torch.Tensor:
         """Euler-integrate `steps` (default cfg.sample_steps) -> (B, H, 2) displacements, m.
+
+        `noise`: the starting state x_0 (B, H, 2) in normalised units, instead of drawing
+        it from `generator`; a caller whose samples each have their own generator (one
+        per ego of a batched gym step) draws each row from its own.
 
         Runs under torch.inference_mode; the result is cloned out of it, so it is an
         ordinary tensor.
@@ -257,7 +262,14 @@ class FlowPlanner(PlannerBase):
         steps = check_steps(self.cfg.sample_steps if steps is None else steps)
         with torch.inference_mode():
             plan = self.plan_context(batch, reuse_kv)
-            x1 = euler(self._step_velocity(plan, steps), self._noise(plan, generator), steps)
+            if noise is None:
+                x0 = self._noise(plan, generator)
+            else:
+                B = plan.tokens.shape[0]
+                if tuple(noise.shape) != (B, self.cfg.horizon, 2):
+                    raise ValueError(f"noise must be (B={B}, {self.cfg.horizon}, 2), got {tuple(noise.shape)}")
+                x0 = noise.to(device=plan.tokens.device, dtype=torch.float32)
+            x1 = euler(self._step_velocity(plan, steps), x0, steps)
             disp = self.normalizer.denormalize(x1)  # (B, H, 2)
         return disp.clone()
 

@@ -6,7 +6,7 @@ Importing this package registers every built-in policy (see :mod:`.registry`).
 follow presets. Policies sit above the environment: the env never imports them.
 """
 
-from coopdrive.policies import ego, expert, rsu  # noqa: F401  (registers the built-in policies)
+from coopdrive.policies import ego, expert, omniv2x_ego, rsu  # noqa: F401  (registers the built-in policies)
 from coopdrive.policies.registry import POLICIES, load_agent_spec, make_agent, policy_names, register
 
 __all__ = ["POLICIES", "load_agent_spec", "make_agent", "policy_names", "register"]

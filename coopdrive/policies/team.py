@@ -4,6 +4,10 @@
 agent preset (names or paths, with ``--set params.x=...`` overrides each). The closed-
 loop evaluation, the env as a log source and the digest test all run episodes with it;
 the single-ego Gymnasium view drives every agent but its learner with one.
+
+An ego policy class with a ``plan_batch(policies, obs_list, ctx_list) -> list[plan]``
+classmethod (a learned planner: one forward for all egos is cheaper than one each) is
+asked once per step for every live ego the team drives; the others plan ego by ego.
 """
 
 from __future__ import annotations
@@ -40,11 +44,17 @@ class PolicyTeam:
 
     def actions(self, obs: dict[str, Any]) -> dict[str, np.ndarray]:
         """The action of every live agent the team drives (learners left out)."""
+        egos = [name for name in self.env.agents if name in self.egos]
+        contexts = {name: self.env.ego_context(name, privileged=self.egos[name].privileged) for name in egos}
+        plans = {}
+        batched = getattr(type(self.egos[egos[0]]), "plan_batch", None) if egos else None
+        if batched is not None:  # every ego of the team has the same preset, hence the same class
+            done = batched([self.egos[n] for n in egos], [obs[n] for n in egos], [contexts[n] for n in egos])
+            plans = dict(zip(egos, done))
         out = {}
         for name in self.env.agents:
             if name in self.egos:
-                policy = self.egos[name]
-                out[name] = policy.plan(obs[name], self.env.ego_context(name, privileged=policy.privileged))
+                out[name] = plans[name] if name in plans else self.egos[name].plan(obs[name], contexts[name])
             elif name in self.rsus:
                 out[name] = self.rsus[name](obs[name])
         return out

@@ -120,3 +120,19 @@ def test_bad_steps_are_rejected():
     model = omniv2x.build_planner(cfg)
     with pytest.raises(ValueError, match="steps must be a positive int, got 0"):
         model.sample(make_batch(cfg), steps=0)
+
+
+def test_given_noise_is_the_starting_state_a_generator_would_draw():
+    cfg = tiny_config()
+    model = randomize(omniv2x.build_planner(cfg)).eval()
+    batch = make_batch(cfg, B=2, disp=False)
+    drawn = model.sample(batch, steps=3, generator=gen(5))
+    given = model.sample(batch, steps=3, noise=torch.randn((2, cfg.horizon, 2), generator=gen(5)))
+    torch.testing.assert_close(drawn, given, rtol=0, atol=0)
+    # rows from their own generators: each row plans as it would alone
+    rows = torch.cat([torch.randn((1, cfg.horizon, 2), generator=gen(s)) for s in (1, 2)])
+    both = model.sample(batch, steps=3, noise=rows)
+    alone = model.sample({k: v[1:] for k, v in batch.items()}, steps=3, generator=gen(2))
+    torch.testing.assert_close(both[1:], alone, **BATCHED_VS_PER_ROW)
+    with pytest.raises(ValueError, match=r"noise must be \(B=2, 6, 2\), got \(1, 6, 2\)"):
+        model.sample(batch, noise=rows[:1])
