@@ -49,15 +49,12 @@ from coopdrive.data.replay import ReplayOptions, move_lanes, move_tokens, noisy_
 from coopdrive.data.rows import camera_to_numpy, fixed_to_numpy, struct_list_to_numpy
 from coopdrive.data.shards import CorruptShardError, check_camera_layout, check_shard, read_shard
 from coopdrive.data.splits import DEFAULT_PROPORTIONS, select_episodes
-<<<<<<< HEAD
 from coopdrive.environment.ego_status import ego_status_of_rows
-=======
 from coopdrive.planner_inputs import planner_inputs, resample_lanes
 from coopdrive.v2x.config import TokenConfig
 from coopdrive.v2x.tokens import tokens_as_received
 
 __all__ = ["LogDataset", "resample_lanes"]
->>>>>>> egopolicy
 
 _EXTRA_COLUMNS = ("speed_mps", "ego_id", "ego_size", "route", "drivable_ref", "future_boxes")
 
@@ -96,14 +93,11 @@ class LogDataset(Dataset):
     the V2X tokens (and with localisation noise the MAP lanes) from the logged track
     lists and poses, seeded by ``seed`` (see coopdrive/data/replay.py). ``features``:
     a frozen backbone module; its feature cache is made if needed and ``camera_features``
-<<<<<<< HEAD
     replaces ``camera``. ``ego_status``: add the ego's [speed, acceleration] (the env's
     ``observe_ego_status`` observation, computed from the shard's ``speed_mps`` over all its
     rows, so a row's predecessor counts even when it is not an item).
-=======
-    replaces ``camera``. ``self_echo``: "drop" or "keep" the ego's own echo among its V2X
+    ``self_echo``: "drop" or "keep" the ego's own echo among its V2X
     tokens (None: each log's scenario setting, "drop" if it has none).
->>>>>>> egopolicy
     """
 
     def __init__(self, root: str | Path | Sequence[str | Path], split: str = "train", fraction: float = 1.0, *,
@@ -113,11 +107,7 @@ class LogDataset(Dataset):
                  budget_bytes_per_s: float | None = None, latency_s: float | None = None,
                  object_dropout: float = 0.0, detection_noise_m: float = 0.0,
                  localisation_noise: tuple[float, float] | None = None, seed: int = 0,
-<<<<<<< HEAD
-                 skip_corrupt: bool = False, ego_status: bool = False) -> None:
-=======
-                 skip_corrupt: bool = False, self_echo: str | None = None) -> None:
->>>>>>> egopolicy
+                 skip_corrupt: bool = False, ego_status: bool = False, self_echo: str | None = None) -> None:
         roots = [root] if isinstance(root, (str, Path)) else list(root)
         if not roots:
             raise ValueError("LogDataset needs at least one log folder")
@@ -285,21 +275,14 @@ class LogDataset(Dataset):
             lanes, lane_mask = sh.lanes[row], sh.lane_mask[row]
             if self.options.localisation_noise is not None:
                 lanes = move_lanes(lanes, lane_mask, sh.pose_gnss[row], pose)
-<<<<<<< HEAD
-            if self.lane_points is not None and self.lane_points != lanes.shape[1]:
-                lanes = resample_lanes(lanes, lane_mask, self.lane_points)
-            out["map"] = torch.from_numpy(np.array(lanes, dtype=np.float32))  # (Nl, Np, 2)
-            out["map_mask"] = torch.from_numpy(np.array(lane_mask, dtype=bool))  # (Nl,)
-        if self.ego_status:
-            out["ego_status"] = torch.from_numpy(sh.ego_status[row].copy())  # (2,)
-=======
         out = planner_inputs(None if self.features is not None else sh.camera[row], int(sh.nav[row]),
                              v2x=tokens if self.v2x else None, v2x_mask=mask if self.v2x else None,
                              lanes=lanes, lane_mask=lane_mask, lane_points=self.lane_points)
         if self.features is not None:
             feats = self.features[sh.root].get(sh.record.file, row)
             out = {"camera_features": torch.from_numpy(np.array(feats)), **out}  # (T, P, F), copied off the memmap
->>>>>>> egopolicy
+        if self.ego_status:
+            out["ego_status"] = torch.from_numpy(sh.ego_status[row].copy())  # (2,)
         out["disp"] = torch.from_numpy(sh.disp[row].copy())  # (6, 2)
         return out
 
