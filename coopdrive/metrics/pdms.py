@@ -47,7 +47,7 @@ from scipy.signal import savgol_filter
 
 from coopdrive.conventions import PLAN_DT_S
 from coopdrive.geometry import (Polyline, box_corners, convex_overlap, displacements_to_waypoints, frame_to_world,
-                                paired_boxes_overlap, points_in_convex, segments_intersect)
+                                paired_boxes_overlap, points_in_convex, segments_intersect, world_to_frame)
 from coopdrive.metrics.lqr_tracker import TRACKER_DT_S, Tracked, interpolate_plan, track
 from coopdrive.metrics.pdms_scene import SIM_STEPS, Scene
 from coopdrive.metrics.planning import plan_headings
@@ -100,55 +100,66 @@ def _relative_deg(tr: Tracked, m: int, i: int, xy: np.ndarray) -> np.ndarray:
     return np.degrees(np.abs((ang + np.pi) % (2 * np.pi) - np.pi))
 
 
-def _agent_corners(scene: Scene, i: int) -> np.ndarray:
+def _agent_corners(scene: Scene) -> np.ndarray:
+    """(T+1, N, 4, 2) the others' boxes at every step (ego frame)."""
     ag = scene.agents
-    return box_corners(ag.xy[i], ag.heading[i], ag.length, ag.width)  # (N, 4, 2)
+    n1, n = ag.present.shape
+    lengths, widths = np.broadcast_to(ag.length, (n1, n)), np.broadcast_to(ag.width, (n1, n))
+    return box_corners(ag.xy.reshape(-1, 2), ag.heading.reshape(-1), lengths.reshape(-1),
+                       widths.reshape(-1)).reshape(n1, n, 4, 2)
 
 
 def _static_in_ego(scene: Scene) -> list[np.ndarray]:
-    from coopdrive.geometry import world_to_frame
-
     return [world_to_frame(p, scene.pose[:2], float(scene.pose[2])) for p in scene.road.static]
+
+
+def _overlaps(ego: np.ndarray, others: np.ndarray, present: np.ndarray) -> np.ndarray:
+    """(M, T+1, N) bool: ego boxes (M, T+1, 4, 2) overlap the others (T+1, N, 4, 2) present then."""
+    out = np.zeros(ego.shape[:2] + (others.shape[1],), bool)
+    if others.shape[1] == 0:
+        return out
+    # bounding circles first: the separating-axis test runs only on pairs that may touch
+    ce, co = ego.mean(axis=-2), others.mean(axis=-2)  # (M, T+1, 2), (T+1, N, 2)
+    re = np.linalg.norm(ego[..., 0, :] - ce, axis=-1)  # (M, T+1)
+    ro = np.linalg.norm(others[..., 0, :] - co, axis=-1)  # (T+1, N)
+    gap = np.linalg.norm(ce[:, :, None] - co[None], axis=-1)  # (M, T+1, N)
+    near = (gap <= re[..., None] + ro[None] + 1e-9) & present[None]
+    m, i, j = np.nonzero(near)
+    if len(m):
+        out[m, i, j] = paired_boxes_overlap(ego[m, i], others[i, j])
+    return out
 
 
 def no_collision(scene: Scene, tr: Tracked, fp: Footprint) -> tuple[np.ndarray, list[set[int]]]:
     """(M,) NC scores and, per trajectory, the ids of the road users it touched."""
     m_count, n1 = tr.x.shape
     ag = scene.agents
-    statics = _static_in_ego(scene)
+    others = _agent_corners(scene)
+    hits = _overlaps(fp.corners, others, ag.present)  # (M, T+1, N)
     scores = np.ones(m_count)
     touched: list[set[int]] = [set() for _ in range(m_count)]
-    for i in range(n1):
-        others = _agent_corners(scene, i) if len(ag.ids) else np.zeros((0, 4, 2))
-        live = ag.present[i]
-        for m in range(m_count):
-            ego = fp.corners[m, i]
-            hit = paired_boxes_overlap(np.broadcast_to(ego, others.shape), others) & live if len(others) else []
-            stopped = abs(tr.speed[m, i]) <= EGO_STOPPED_MPS
-            for j in np.flatnonzero(hit):
-                uid = int(ag.ids[j])
-                if uid in touched[m]:
-                    continue
-                touched[m].add(uid)
-                if stopped:
-                    continue
-                if ag.speed[i, j] <= OTHER_STOPPED_MPS:
-                    fault = True
-                elif _relative_deg(tr, m, i, ag.xy[i, j]) > BEHIND_DEG:
-                    fault = False
-                elif _front_touches(ego, others[j]):
-                    fault = True
-                else:
-                    fault = bool(fp.multi_lane[m, i] or fp.off_road[m, i])
-                if fault:
-                    scores[m] = 0.0
-            for k, poly in enumerate(statics):
-                key = -1 - k  # static obstacles get negative ids
-                if key in touched[m] or not convex_overlap(ego, poly):
-                    continue
-                touched[m].add(key)
-                if not stopped:
-                    scores[m] = min(scores[m], STATIC_SCORE)
+    for m in range(m_count):
+        for j in np.flatnonzero(hits[m].any(axis=0)):
+            i = int(np.argmax(hits[m, :, j]))  # judged at the first contact
+            touched[m].add(int(ag.ids[j]))
+            if abs(tr.speed[m, i]) <= EGO_STOPPED_MPS:
+                continue
+            if ag.speed[i, j] <= OTHER_STOPPED_MPS:
+                fault = True
+            elif _relative_deg(tr, m, i, ag.xy[i, j]) > BEHIND_DEG:
+                fault = False
+            elif _front_touches(fp.corners[m, i], others[i, j]):
+                fault = True
+            else:
+                fault = bool(fp.multi_lane[m, i] or fp.off_road[m, i])
+            if fault:
+                scores[m] = 0.0
+    for poly in _static_in_ego(scene):
+        hit = convex_overlap(fp.corners, poly[None, None])  # (M, T+1)
+        for m in np.flatnonzero(hit.any(axis=1)):
+            i = int(np.argmax(hit[m]))
+            if abs(tr.speed[m, i]) > EGO_STOPPED_MPS:
+                scores[m] = min(scores[m], STATIC_SCORE)
     return scores, touched
 
 
@@ -168,33 +179,21 @@ def time_to_collision(scene: Scene, tr: Tracked, fp: Footprint, touched: list[se
     scores = np.ones(m_count)
     if not len(ag.ids):
         return scores
-    corners_at = [_agent_corners(scene, i) for i in range(n1)]
-    for m in range(m_count):
-        skip = np.isin(ag.ids, list(touched[m]))
-        for i in range(n1):
-            v = tr.speed[m, i]
-            if v < TTC_STOPPED_MPS:
-                continue
-            move = v * np.array([np.cos(tr.heading[m, i]), np.sin(tr.heading[m, i])])
-            wide = bool(fp.junction[m, i] or fp.multi_lane[m, i] or fp.off_road[m, i])
-            for d in TTC_STEPS:
-                ct = i + d
-                if ct >= n1:
-                    break
-                ego = fp.corners[m, i] + move * d * TRACKER_DT_S
-                live = ag.present[ct] & ~skip
-                if not live.any():
-                    continue
-                others = corners_at[ct][live]
-                hit = paired_boxes_overlap(np.broadcast_to(ego, others.shape), others)
-                if not hit.any():
-                    continue
-                rel = _relative_deg(tr, m, i, ag.xy[ct][live][hit])
-                if ((rel <= AHEAD_DEG) | (wide & (rel <= BEHIND_DEG))).any():
-                    scores[m] = 0.0
-                    break
+    others = _agent_corners(scene)
+    skip = np.stack([np.isin(ag.ids, list(t)) for t in touched])  # (M, N)
+    moving = tr.speed >= TTC_STOPPED_MPS  # (M, T+1)
+    wide = fp.junction | fp.multi_lane | fp.off_road
+    vel = tr.speed[..., None] * np.stack([np.cos(tr.heading), np.sin(tr.heading)], -1)  # (M, T+1, 2)
+    for d in TTC_STEPS:
+        steps = n1 - d  # ego steps i whose look-ahead time i + d is inside the horizon
+        ego = fp.corners[:, :steps] + (vel[:, :steps] * d * TRACKER_DT_S)[:, :, None]
+        hit = _overlaps(ego, others[d:], ag.present[d:]) & ~skip[:, None] & moving[:, :steps, None]
+        for m, i, j in zip(*np.nonzero(hit)):
             if scores[m] == 0.0:
-                break
+                continue
+            rel = _relative_deg(tr, m, i, ag.xy[i + d, j])
+            if rel <= AHEAD_DEG or (wide[m, i] and rel <= BEHIND_DEG):
+                scores[m] = 0.0
     return scores
 
 

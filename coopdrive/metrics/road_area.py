@@ -91,7 +91,8 @@ class RoadArea:
 
 def road_area_of(layout, static: tuple[np.ndarray, ...] = ()) -> RoadArea:
     """The :class:`RoadArea` of a :class:`~coopdrive.sim.roads.RoadLayout`: its lane
-    surfaces (with their junction flags) and paved strips, as the world paints them."""
+    surfaces (with their junction flags) and paved strips, as the world paints them, and
+    the convex hull of each junction lane (the junction's tarmac)."""
     from coopdrive.sim.lanemap import ground_map
 
     ground = ground_map(layout)
@@ -101,4 +102,16 @@ def road_area_of(layout, static: tuple[np.ndarray, ...] = ()) -> RoadArea:
     if len(keys) != len(lanes):  # ground_map lists the lanes in the network's own order
         raise ValueError(f"layout {layout.name!r}: {len(lanes)} lane surfaces for {len(keys)} lanes")
     junction = np.array([k in layout.junction_roads for k in keys], bool)
-    return RoadArea(lanes=lanes, junction=junction, paved=paved, static=static)
+    # highway-env draws a junction's turning lanes as bands; the tarmac between a band and
+    # its chord is road too (a turning car's corners cut over it), so each junction lane's
+    # convex hull is drivable
+    hulls = tuple(_convex_hull(p) for p, j in zip(lanes, junction) if j)
+    return RoadArea(lanes=lanes, junction=junction, paved=paved + hulls, static=static)
+
+
+def _convex_hull(points: np.ndarray) -> np.ndarray:
+    """(V, 2) counter-clockwise convex hull of (P, 2) points."""
+    from scipy.spatial import ConvexHull
+
+    p = np.asarray(points, dtype=np.float64)
+    return p[ConvexHull(p).vertices]

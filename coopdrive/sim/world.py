@@ -36,6 +36,18 @@ SPAWN_S_M = 5.0  # [m] where new vehicles enter along their entry lane (highway-
 LEAVE_MARGIN_LENGTHS = 4.0  # vehicles this many lengths before their route's end leave (highway-env: 4)
 
 
+def world_streams(seed: int | None) -> list[np.random.Generator]:
+    """The World's generators of ``reset(seed)``, in spawn order: traffic, pedestrians and
+    cyclists, egos, occluders, spare."""
+    return [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(5)]
+
+
+def episode_occluders(scenario, seed: int | None) -> tuple[Occluder, ...]:
+    """The occluders ``World.reset(seed)`` places (the metrics rebuild a logged episode's
+    static obstacles from the scenario and the World's seed)."""
+    return place_occluders(scenario.occluders, world_streams(seed)[3])
+
+
 class World:
     """A seeded traffic world built from a :class:`~coopdrive.scenario.ScenarioConfig`.
 
@@ -93,9 +105,7 @@ class World:
     def reset(self, seed: int | None = None) -> Snapshot:
         """Start a new episode; the same seed gives the same episode, bit for bit."""
         sc = self.scenario
-        streams = np.random.SeedSequence(seed).spawn(5)
-        self.rng_traffic, self.rng_vru, self.rng_ego, self.rng_occ, self.rng_spare = (
-            np.random.default_rng(s) for s in streams)
+        self.rng_traffic, self.rng_vru, self.rng_ego, self.rng_occ, self.rng_spare = world_streams(seed)
         self._uid = 0
         self.time_s = 0.0
         self._frame_count = 0
