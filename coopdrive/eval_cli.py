@@ -3,10 +3,16 @@
     coopdrive eval --scenario intersection-occluded --ego expert --rsu risk --episodes 200 --seed 0
     coopdrive eval --ego idm-camera,idm-v2x --rsu none,risk,all --episodes 50   # one row per pair
     coopdrive eval --episodes 1 --render episode.gif                            # draw episode 0
+    coopdrive eval --log logs/S --split test --ego constant-velocity,expert     # open loop on a log
+    coopdrive eval --log logs/S --ego checkpoint --checkpoint runs/x/planner --sample-seeds 3
 
 Several comma-separated ``--ego`` and ``--rsu`` presets give one row per pair, all on
 the same seeds. ``--json`` ends the output with one JSON object (the summaries, with
 per-episode records unless ``--no-records``).
+
+With ``--log DIR`` the command scores planners open loop on logged rows instead
+(:mod:`coopdrive.eval_open_loop`): ``--ego`` then names open-loop planners
+(``constant-velocity``, ``expert`` / ``log``, ``checkpoint`` with ``--checkpoint``).
 """
 
 from __future__ import annotations
@@ -27,8 +33,9 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         "route completion, progress, comfort and RSU bytes/s with 95 % intervals: Wilson score for "
         "shares, seeded bootstrap percentile for means (both stay inside the metric's range).")
     p.add_argument("--scenario", type=scenario, default="intersection-occluded", help=SCENARIO_HELP)
-    p.add_argument("--ego", type=agents, default="expert",
-                   help=f"ego {AGENT_HELP}; comma-separated for several rows (default expert)")
+    p.add_argument("--ego", default="expert",
+                   help=f"ego {AGENT_HELP}; comma-separated for several rows (default expert). With --log: "
+                   "open-loop planners constant-velocity, expert (= log), checkpoint")
     p.add_argument("--rsu", type=agents, default="none",
                    help=f"RSU {AGENT_HELP}; comma-separated for several rows (default none)")
     p.add_argument("--episodes", type=integer(1), default=20, help="episodes per row (default 20)")
@@ -44,6 +51,19 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-records", action="store_true", help="leave per-episode records out of --json")
     p.add_argument("--json", action="store_true", help="end with one JSON object")
+    g = p.add_argument_group("open loop (--log)")
+    g.add_argument("--log", metavar="DIR", help="score planners open loop on this log folder instead of driving")
+    g.add_argument("--split", choices=("train", "val", "test", "all"), default="test",
+                   help="the log's episode split (default test)")
+    g.add_argument("--checkpoint", metavar="PATH", help="OmniV2X checkpoint folder of --ego checkpoint")
+    g.add_argument("--sample-seeds", type=integer(1), default=1, metavar="K",
+                   help="sampling seeds 0..K-1 of a stochastic planner: mean and std over them (default 1)")
+    g.add_argument("--sample-steps", type=integer(1), default=20, help="Euler steps of a flow checkpoint (default 20)")
+    g.add_argument("--batch-size", type=integer(1), default=32, help="rows per planner call (default 32)")
+    g.add_argument("--device", default="cpu", help="torch device of a checkpoint planner (default cpu)")
+    from coopdrive.data.cli import add_dataset_arguments
+
+    add_dataset_arguments(p)
     p.set_defaults(func=run)
 
 
@@ -63,6 +83,14 @@ def agents(text: str) -> list[str]:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.log is not None:
+        from coopdrive.eval_open_loop import run_open_loop
+
+        return run_open_loop(args)
+    try:
+        args.ego = agents(args.ego)
+    except argparse.ArgumentTypeError as e:
+        raise ArgumentValueError("--ego", str(e)) from None
     from coopdrive.eval import evaluate
 
     if args.render_episode >= args.episodes:

@@ -271,3 +271,92 @@ def headline(summary: dict) -> dict[str, float]:
 def _headline_values(runs: list[dict]) -> dict[str, list[float]]:
     heads = [headline(r) for r in runs]
     return {k: [h[k] for h in heads] for k in heads[0]}
+
+
+# --------------------------------------------------------------------------- the command
+TABLE_COLUMNS = ("ego", "L2 1s", "2s", "3s", "avg", "L2 1s", "2s", "3s", "avg", "col% 1s", "2s", "3s",
+                 "PDMS", "NC", "DAC", "EP", "TTC", "C")
+
+
+def format_table(rows: list[dict], header: str) -> str:
+    """The open-loop table: L2 in both conventions, collision (skip-gt), PDMS and its
+    sub-scores; with several sampling seeds each figure is mean +- std over them."""
+    body = []
+    for r in rows:
+        head = headline(r)
+        spread = r.get("over_seeds")
+
+        def cell(key: str, digits: int = 2, head: dict = head, spread: dict | None = spread) -> str:
+            if spread:
+                return f"{spread[key]['mean']:.{digits}f}+-{spread[key]['std']:.{digits}f}"
+            return "-" if math.isnan(head[key]) else f"{head[key]:.{digits}f}"
+
+        cells = [r["ego"]]
+        for conv in M.L2_CONVENTIONS:
+            cells += [cell(f"l2_{conv}_{t:g}s") for t in M.HORIZONS_S] + [cell(f"l2_{conv}_avg")]
+        cells += [cell(f"collision_{t:g}s") for t in M.HORIZONS_S]
+        cells += [cell(k, 3) for k in ("pdms", *P.SUBSCORES)]
+        body.append(cells)
+    widths = [max(len(c), *(len(b[i]) for b in body)) for i, c in enumerate(TABLE_COLUMNS)]
+    line = lambda cells: "  ".join(f"{c:<{w}}" for c, w in zip(cells, widths))  # noqa: E731
+    l2u = sum(widths[1:5]) + 6
+    l2v = sum(widths[5:9]) + 6
+    groups = ("".ljust(widths[0]) + "  " + "L2 m, UniAD (point-wise)".ljust(l2u) + "  "
+              + "L2 m, VAD (running mean)".ljust(l2v) + "  " + "collision %, skip-gt")
+    out = [header, groups, line(TABLE_COLUMNS), line(["-" * w for w in widths]), *(line(b) for b in body), ""]
+    first = rows[0]
+    skip = first["collision"]["skip-gt"]
+    out.append(f"  collision: ego box vs every road user (vehicles and VRUs); skip-gt skips steps where the log itself "
+               f"collides ({skip['skipped_steps']} steps in {skip['skipped_samples']} samples); all steps counted: "
+               + ", ".join(f"{100 * first['collision']['all'][f'{t:g}s']['rate']:.2f}" for t in M.HORIZONS_S)
+               + f" % ({first['ego']})")
+    out.append(f"  PDMS: {CONVENTIONS['pdms']}")
+    if first["pdms_unavailable"]:
+        out.append("  PDMS unavailable (no road layout): " + "; ".join(first["pdms_unavailable"].values()))
+    if any("over_seeds" in r for r in rows):
+        out.append(f"  +-: standard deviation over sampling seeds {first['seeds']}")
+    return "\n".join(out)
+
+
+def run_open_loop(args) -> int:
+    """``coopdrive eval --log DIR ...``: one row per ``--ego`` planner (comma-separated)."""
+    import json
+    from pathlib import Path
+
+    from coopdrive.cli_args import ArgumentValueError, expected
+    from coopdrive.data.cli import dataset_kwargs
+
+    names = [s.strip() for s in str(args.ego).split(",") if s.strip()]
+    bad = [n for n in names if n not in BUILT_IN]
+    if not names or bad:
+        raise ArgumentValueError("--ego", expected(args.ego, f"open-loop planners from {', '.join(BUILT_IN)} "
+                                                  "(comma-separated) with --log"))
+    if "checkpoint" in names and not args.checkpoint:
+        raise ArgumentValueError("--checkpoint", "--ego checkpoint needs --checkpoint PATH (an OmniV2X checkpoint folder)")
+    if args.checkpoint and not (Path(args.checkpoint) / "config.json").exists() and not Path(args.checkpoint).is_dir():
+        raise ArgumentValueError("--checkpoint", expected(args.checkpoint, "an OmniV2X checkpoint folder"))
+    if not (Path(args.log) / "manifest.json").exists():
+        raise ArgumentValueError("--log", expected(args.log, "a log folder with a manifest.json (coopdrive collect)"))
+    kwargs = dataset_kwargs(args)
+    rows = []
+    for name in names:
+        use_map = False
+        if name == "checkpoint":
+            planner, model = checkpoint_planner(args.checkpoint, steps=args.sample_steps, device=args.device)
+            use_map = bool(getattr(model.cfg, "use_map", False))
+        else:
+            planner = PLANNERS[name]
+        dataset = LogDataset(args.log, split=args.split, use_map=use_map, **kwargs)
+        if len(dataset) == 0:
+            raise ArgumentValueError("--split", f"the {args.split!r} split of {args.log} has no rows "
+                                                f"({len(dataset.episodes)} episodes); try --split all")
+        rows.append(evaluate_open_loop(dataset, planner, name, batch_size=args.batch_size,
+                                       seeds=range(args.sample_seeds)) | {"dataset": dataset.describe()})
+    d = rows[0]["dataset"]
+    header = (f"open loop on {args.log}: split {args.split}, {d['episodes']} episodes, {d['samples']} samples"
+              f"{', V2X replayed' if d['replay'] else ''}; means over samples")
+    print(format_table(rows, header))
+    if args.json:
+        print(json.dumps({"command": "eval", "mode": "open-loop", "log": str(args.log), "split": args.split,
+                          "rows": rows}, default=float))
+    return 0

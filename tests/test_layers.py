@@ -38,7 +38,8 @@ LAYERS_LOWEST_FIRST = [
     {"coopdrive.environment"},
     {"coopdrive.policies"},
     {"coopdrive.data"},
-    {"coopdrive.cli", "coopdrive.demo", "coopdrive.eval", "coopdrive.eval_cli", "coopdrive.expert_world"},
+    {"coopdrive.cli", "coopdrive.demo", "coopdrive.eval", "coopdrive.eval_cli", "coopdrive.eval_open_loop",
+     "coopdrive.expert_world"},
 ]
 
 

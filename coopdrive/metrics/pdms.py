@@ -132,7 +132,7 @@ def _overlaps(ego: np.ndarray, others: np.ndarray, present: np.ndarray) -> np.nd
 
 def no_collision(scene: Scene, tr: Tracked, fp: Footprint) -> tuple[np.ndarray, list[set[int]]]:
     """(M,) NC scores and, per trajectory, the ids of the road users it touched."""
-    m_count, n1 = tr.x.shape
+    m_count = tr.x.shape[0]
     ag = scene.agents
     others = _agent_corners(scene)
     hits = _overlaps(fp.corners, others, ag.present)  # (M, T+1, N)
