@@ -33,7 +33,7 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         "route completion, progress, comfort and RSU bytes/s with 95 % intervals: Wilson score for "
         "shares, seeded bootstrap percentile for means (both stay inside the metric's range).")
     p.add_argument("--scenario", type=scenario, default="intersection-occluded", help=SCENARIO_HELP)
-    p.add_argument("--ego", default="expert",
+    p.add_argument("--ego", type=egos, default="expert",
                    help=f"ego {AGENT_HELP}; comma-separated for several rows (default expert). With --log: "
                    "open-loop planners constant-velocity, expert (= log), checkpoint")
     p.add_argument("--rsu", type=agents, default="none",
@@ -82,15 +82,29 @@ def agents(text: str) -> list[str]:
         raise argparse.ArgumentTypeError(str(e)) from None
 
 
+OPEN_LOOP_ONLY = ("log", "checkpoint")  # open-loop planners (with --log) that are no agent preset
+
+
+def egos(text: str) -> list[str]:
+    """An argparse ``type``: :func:`agents`, where the open-loop planners that are no
+    agent preset (``log``, ``checkpoint``) also pass; :func:`run` checks them against
+    the mode."""
+    items = [s.strip() for s in text.split(",") if s.strip()]
+    if not items:
+        return agents(text)  # its error names the empty list
+    it = iter(agents(",".join(i for i in items if i not in OPEN_LOOP_ONLY))
+              if any(i not in OPEN_LOOP_ONLY for i in items) else [])
+    return [i if i in OPEN_LOOP_ONLY else next(it) for i in items]
+
+
 def run(args: argparse.Namespace) -> int:
     if args.log is not None:
         from coopdrive.eval_open_loop import run_open_loop
 
         return run_open_loop(args)
-    try:
-        args.ego = agents(args.ego)
-    except argparse.ArgumentTypeError as e:
-        raise ArgumentValueError("--ego", str(e)) from None
+    open_loop_only = [e for e in args.ego if e in OPEN_LOOP_ONLY]
+    if open_loop_only:
+        raise ArgumentValueError("--ego", f"{open_loop_only[0]!r} is an open-loop planner: it needs --log DIR")
     from coopdrive.eval import evaluate
 
     if args.render_episode >= args.episodes:

@@ -326,11 +326,10 @@ def run_open_loop(args) -> int:
     from coopdrive.cli_args import ArgumentValueError, expected
     from coopdrive.data.cli import dataset_kwargs
 
-    names = [s.strip() for s in str(args.ego).split(",") if s.strip()]
+    names = list(args.ego)
     bad = [n for n in names if n not in BUILT_IN]
-    if not names or bad:
-        raise ArgumentValueError("--ego", expected(args.ego, f"open-loop planners from {', '.join(BUILT_IN)} "
-                                                  "(comma-separated) with --log"))
+    if bad:
+        raise ArgumentValueError("--ego", expected(bad[0], f"an open-loop planner ({', '.join(BUILT_IN)}) with --log"))
     if "checkpoint" in names and not args.checkpoint:
         raise ArgumentValueError("--checkpoint", "--ego checkpoint needs --checkpoint PATH (an OmniV2X checkpoint folder)")
     if args.checkpoint and not (Path(args.checkpoint) / "config.json").exists() and not Path(args.checkpoint).is_dir():

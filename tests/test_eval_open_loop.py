@@ -1,0 +1,75 @@
+"""The open-loop runner on a tiny synthetic log (no road layout: PDMS is unavailable
+there, L2 and collision are not), and the bad-input errors of ``coopdrive eval --log``."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parent / "data"))
+from data_fixtures import EGO_ONLY_SOURCE, make_log  # noqa: E402
+
+from coopdrive.data import LogDataset  # noqa: E402
+from coopdrive.eval_open_loop import PLANNERS, evaluate_open_loop, format_table, score_rows  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def log(tmp_path_factory):
+    out = tmp_path_factory.mktemp("syn") / "log"
+    make_log(out, EGO_ONLY_SOURCE, episodes=3)
+    return out
+
+
+def test_log_planner_scores_zero_and_cv_does_not(log):
+    ds = LogDataset(log, split="all")
+    expert = evaluate_open_loop(ds, PLANNERS["expert"], "expert", batch_size=4)
+    cv = evaluate_open_loop(ds, PLANNERS["constant-velocity"], "constant-velocity", batch_size=4)
+    assert expert["samples"] == len(ds) > 0
+    assert expert["l2_uniad"]["3s"]["mean"] == 0.0 and expert["l2_vad"]["avg"] == 0.0
+    assert cv["l2_uniad"]["3s"]["mean"] > cv["l2_uniad"]["1s"]["mean"] > 0.0  # the synthetic users turn
+    assert np.isnan(expert["pdms"]["mean"]) and "syn" in expert["pdms_unavailable"]
+    table = format_table([cv, expert], "header")
+    assert "UniAD" in table and "VAD" in table and "PDMS unavailable" in table
+
+
+def test_planner_interface_and_seeds(log):
+    ds = LogDataset(log, split="all")
+    calls = []
+
+    def noisy(batch, extras, generator):
+        calls.append(len(extras))
+        assert set(batch) >= {"camera", "nav", "disp"} and "speed_mps" in extras[0]
+        return batch["disp"] + 0.1 * torch.randn(batch["disp"].shape, generator=generator)
+
+    row = evaluate_open_loop(ds, noisy, "noisy", batch_size=3, seeds=(0, 1, 2))
+    assert sum(calls) == 3 * len(ds) and max(calls) == 3
+    spread = row["over_seeds"]["l2_uniad_3s"]
+    assert spread["mean"] > 0 and spread["std"] > 0
+    again = score_rows(ds, noisy, batch_size=3, seed=1)
+    assert np.array_equal(again["l2"]["uniad"], score_rows(ds, noisy, batch_size=3, seed=1)["l2"]["uniad"])
+
+
+def test_a_wrong_plan_shape_is_named(log):
+    ds = LogDataset(log, split="all")
+    with pytest.raises(ValueError, match=r"expected \(\d+, 6, 2\)"):
+        score_rows(ds, lambda b, e, g: torch.zeros(len(e), 5, 2))
+
+
+@pytest.mark.parametrize("argv, flag", [
+    (["--ego", "bogus"], "--ego"),
+    (["--ego", "idm-v2x"], "--ego"),
+    (["--ego", "checkpoint"], "--checkpoint"),
+])
+def test_bad_open_loop_flags(log, argv, flag, capsys):
+    from coopdrive.cli import main
+
+    try:
+        code = main(["eval", "--log", str(log), "--split", "all", *argv])
+    except SystemExit as e:  # a value the flag's type rejects stops argparse
+        code = e.code
+    assert code == 2
+    assert f"error: {flag}:" in capsys.readouterr().err
