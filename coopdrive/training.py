@@ -76,15 +76,22 @@ def planner_path(path: str | Path) -> Path:
     return path / PLANNER_DIR if (path / PLANNER_DIR).is_dir() else path
 
 
+def check_init(recipe: TrainRecipe, init: str | Path | None) -> None:
+    """``--init`` as the recipe allows it, and pointing at a planner (before anything is collected)."""
+    if recipe.init == "required" and init is None:
+        raise ConfigError("this recipe fine-tunes a checkpoint: give --init RUN (e.g. --init runs/pretrain)")
+    if recipe.init == "none" and init is not None:
+        raise ConfigError("this recipe trains from scratch: --init is not allowed (use the finetune recipe)")
+    if init is not None and not (planner_path(init) / "config.json").is_file():
+        raise ConfigError(f"--init {init}: no planner there (expected {planner_path(init)}/config.json)")
+
+
 def build_model(recipe: TrainRecipe, init: str | Path | None, say: Callable[[str], None] = print):
     """The planner the recipe trains: fresh, or initialised from ``init``."""
     import omniv2x
     from omniv2x.checkpoint import init_from_checkpoint
 
-    if recipe.init == "required" and init is None:
-        raise ConfigError("this recipe fine-tunes a checkpoint: give --init RUN (e.g. --init runs/pretrain)")
-    if recipe.init == "none" and init is not None:
-        raise ConfigError("this recipe trains from scratch: --init is not allowed (use the finetune recipe)")
+    check_init(recipe, init)
     p = recipe.planner
     options = {"ego_status": True} if p.ego_status else {}
     model = omniv2x.build_planner(p.preset, use_map=p.map, **options)
@@ -199,6 +206,7 @@ def train_recipe(recipe: TrainRecipe, out: str | Path, *, init: str | Path | Non
     """Run ``recipe`` into ``out``; the run's summary (also written to ``out/run.json``)."""
     from omniv2x.checkpoint import init_from_checkpoint
 
+    check_init(recipe, init)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     folders = ensure_logs(recipe, logs_root, workers, progress, say)

@@ -39,7 +39,8 @@ LAYERS_LOWEST_FIRST = [
     {"coopdrive.policies"},
     {"coopdrive.data"},
     {"coopdrive.cli", "coopdrive.demo", "coopdrive.demo_gif", "coopdrive.eval", "coopdrive.eval_cli",
-     "coopdrive.expert_world", "coopdrive.recipes", "coopdrive.training", "coopdrive.train_cli"},
+     "coopdrive.eval_open_loop", "coopdrive.expert_world", "coopdrive.recipes", "coopdrive.training",
+     "coopdrive.train_cli"},
 ]
 
 
