@@ -42,7 +42,7 @@ from coopdrive.recipes import LogSpec, TrainRecipe
 PLANNER_DIR = "planner"
 DAGGER_DIR = "dagger"
 VAL_BATCH = 256  # rows per validation forward
-VAL_STEPS = 10  # Euler steps of the validation plans (the policy uses 20; 10 tracks it within noise)
+VAL_STEPS = 10  # Euler steps of the validation plans: half the policy's 20, to keep validation cheap
 
 
 def log_folder(spec: LogSpec, logs_root: str | Path) -> Path:
@@ -93,8 +93,7 @@ def build_model(recipe: TrainRecipe, init: str | Path | None, say: Callable[[str
 
     check_init(recipe, init)
     p = recipe.planner
-    options = {"ego_status": True} if p.ego_status else {}
-    model = omniv2x.build_planner(p.preset, use_map=p.map, **options)
+    model = omniv2x.build_planner(p.preset, use_map=p.map, ego_status=p.ego_status)
     if init is not None:
         report = init_from_checkpoint(model, planner_path(init))
         say(f"initialised from {planner_path(init)}: {len(report.loaded)} tensors loaded"
@@ -106,22 +105,26 @@ def open_split(folders: list[Path], split: str, recipe: TrainRecipe, model, frac
     from coopdrive.data import LogDataset
 
     p = recipe.planner
-    options = {"ego_status": True} if p.ego_status else {}
     return LogDataset(folders, split=split, fraction=fraction, split_seed=recipe.split_seed, v2x=p.v2x,
-                      use_map=p.map, lane_points=model.cfg.lane_points, features=model.backbone, **options)
+                      use_map=p.map, lane_points=model.cfg.lane_points, features=model.context.visual.backbone,
+                      ego_status=p.ego_status)
 
 
 def open_loop_validator(val, steps: int = VAL_STEPS, seed: int = 0) -> Callable[[Any], dict[str, float]]:
-    """A ``validate(model)`` for :func:`omniv2x.train.train`: point-wise L2 and
-    open-loop collision at 1/2/3 s of the model's plans on ``val`` (one seeded sample each)."""
+    """A ``validate(model)`` for :func:`omniv2x.train.train`: point-wise (UniAD) L2 and
+    open-loop collision (UniV2X's skip rule) at 1/2/3 s of one seeded plan per row of ``val``."""
     import torch
 
-    from omniv2x import displacements_to_waypoints
+    from coopdrive.metrics.planning import (boxes_in_ego_frame, collision_per_sample, collision_steps, l2_errors,
+                                            l2_per_sample, summarise_collisions, summarise_l2)
     from omniv2x.train import stack_samples
 
     data = stack_samples(val)
     extras = [val.extras(i) for i in range(len(val))]
-    truth = displacements_to_waypoints(data["disp"]).numpy()
+    boxes = [boxes_in_ego_frame(e["future_boxes"], e["pose_true"]) for e in extras]
+    target = data["disp"].numpy()
+    valid = np.stack([e["target_valid"] for e in extras])
+    target_hits = np.stack([collision_steps(target[i], e["ego_size"], b) for i, (e, b) in enumerate(zip(extras, boxes))])
 
     def validate(model) -> dict[str, float]:
         device = next(model.parameters()).device
@@ -130,10 +133,13 @@ def open_loop_validator(val, steps: int = VAL_STEPS, seed: int = 0) -> Callable[
         with torch.no_grad():
             for lo in range(0, len(extras), VAL_BATCH):
                 batch = {k: v[lo:lo + VAL_BATCH].to(device) for k, v in data.items() if k != "disp"}
-                plans.append(displacements_to_waypoints(model.sample(batch, steps=steps, generator=gen)).cpu())
-        err = np.linalg.norm(torch.cat(plans).numpy() - truth, axis=-1)  # (N, 6)
-        return {"val_l2_1s": float(err[:, 1].mean()), "val_l2_2s": float(err[:, 3].mean()),
-                "val_l2_3s": float(err[:, 5].mean())}
+                plans.append(model.sample(batch, steps=steps, generator=gen).cpu())
+        plan = torch.cat(plans).numpy()
+        l2 = summarise_l2(l2_per_sample(l2_errors(plan, target), valid))["uniad"]
+        hits = np.stack([collision_steps(plan[i], e["ego_size"], b) for i, (e, b) in enumerate(zip(extras, boxes))])
+        col = summarise_collisions(collision_per_sample(hits, target_hits, valid))["skip-gt"]
+        return {**{f"val_l2_{t}": l2[t] for t in ("1s", "2s", "3s", "avg")},
+                **{f"val_col_{t}": col[t] for t in ("1s", "2s", "3s")}}
 
     return validate
 
