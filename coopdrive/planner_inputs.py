@@ -41,7 +41,8 @@ def resample_lanes(lanes: np.ndarray, mask: np.ndarray, points: int) -> np.ndarr
 
 def planner_inputs(camera: np.ndarray | None, nav: int, *, v2x: np.ndarray | None = None,
                    v2x_mask: np.ndarray | None = None, lanes: np.ndarray | None = None,
-                   lane_mask: np.ndarray | None = None, lane_points: int | None = None) -> dict[str, torch.Tensor]:
+                   lane_mask: np.ndarray | None = None, lane_points: int | None = None,
+                   ego_status: np.ndarray | None = None) -> dict[str, torch.Tensor]:
     """One sample's planner tensors (see the module docstring); copies, never views.
 
     ``v2x`` goes with ``v2x_mask`` and ``lanes`` with ``lane_mask`` (a value without its
@@ -64,6 +65,8 @@ def planner_inputs(camera: np.ndarray | None, nav: int, *, v2x: np.ndarray | Non
             lanes = resample_lanes(lanes, lane_mask, lane_points)
         out["map"] = torch.from_numpy(np.array(lanes, dtype=np.float32))  # (Nl, Np, 2)
         out["map_mask"] = torch.from_numpy(lane_mask.copy())  # (Nl,)
+    if ego_status is not None:
+        out["ego_status"] = torch.from_numpy(np.array(ego_status, dtype=np.float32))  # (2,) speed, acceleration
     return out
 
 

@@ -138,8 +138,8 @@ def open_loop_validator(val, steps: int = VAL_STEPS, seed: int = 0) -> Callable[
         l2 = summarise_l2(l2_per_sample(l2_errors(plan, target), valid))["uniad"]
         hits = np.stack([collision_steps(plan[i], e["ego_size"], b) for i, (e, b) in enumerate(zip(extras, boxes))])
         col = summarise_collisions(collision_per_sample(hits, target_hits, valid))["skip-gt"]
-        return {**{f"val_l2_{t}": l2[t] for t in ("1s", "2s", "3s", "avg")},
-                **{f"val_col_{t}": col[t] for t in ("1s", "2s", "3s")}}
+        return {**{f"l2_{t}": l2[t] for t in ("1s", "2s", "3s", "avg")},  # the loop adds "val_"
+                **{f"col_{t}": col[t] for t in ("1s", "2s", "3s")}}
 
     return validate
 

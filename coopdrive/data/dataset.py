@@ -277,12 +277,11 @@ class LogDataset(Dataset):
                 lanes = move_lanes(lanes, lane_mask, sh.pose_gnss[row], pose)
         out = planner_inputs(None if self.features is not None else sh.camera[row], int(sh.nav[row]),
                              v2x=tokens if self.v2x else None, v2x_mask=mask if self.v2x else None,
-                             lanes=lanes, lane_mask=lane_mask, lane_points=self.lane_points)
+                             lanes=lanes, lane_mask=lane_mask, lane_points=self.lane_points,
+                             ego_status=sh.ego_status[row] if self.ego_status else None)
         if self.features is not None:
             feats = self.features[sh.root].get(sh.record.file, row)
             out = {"camera_features": torch.from_numpy(np.array(feats)), **out}  # (T, P, F), copied off the memmap
-        if self.ego_status:
-            out["ego_status"] = torch.from_numpy(sh.ego_status[row].copy())  # (2,)
         out["disp"] = torch.from_numpy(sh.disp[row].copy())  # (6, 2)
         return out
 

@@ -14,6 +14,8 @@ has its features recomputed.
 
 from __future__ import annotations
 
+import contextlib
+
 import hashlib
 import io
 import json
@@ -32,6 +34,7 @@ from coopdrive.data.shards import check_camera_layout, check_shard, read_shard
 
 FEATURES_DIR = ".features"
 META_NAME = "meta.json"
+LOCK_NAME = ".lock"  # held while a run computes the cache: two trainings on one log take turns
 DTYPES = ("float32", "float16")
 
 
@@ -108,6 +111,29 @@ def precompute_features(log_dir: str | Path, backbone: nn.Module, *, dtype: str 
     fingerprint = backbone_fingerprint(backbone)
     folder = _cache_dir(log_dir, fingerprint)
     folder.mkdir(parents=True, exist_ok=True)
+    with _exclusive(folder / LOCK_NAME):  # a second run on the same log waits, then finds the cache made
+        return _precompute(log_dir, manifest, backbone, fingerprint, folder, dtype, batch_size, keep_others,
+                           records, verify)
+
+
+@contextlib.contextmanager
+def _exclusive(lock_path: Path):
+    """Hold an exclusive lock on ``lock_path`` (POSIX ``flock``; no lock where there is none)."""
+    try:
+        import fcntl
+    except ImportError:  # Windows: one writer at a time is the caller's to ensure
+        yield
+        return
+    with open(lock_path, "a") as f:
+        fcntl.flock(f.fileno(), fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(f.fileno(), fcntl.LOCK_UN)
+
+
+def _precompute(log_dir: Path, manifest, backbone: nn.Module, fingerprint: str, folder: Path, dtype: str,
+                batch_size: int, keep_others: bool, records, verify: bool) -> FeatureCache:
     remove_stale_temps(folder)
     meta = _read_meta(folder)
     if meta.get("fingerprint") != fingerprint or meta.get("dtype") != dtype:

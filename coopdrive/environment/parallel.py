@@ -144,6 +144,13 @@ class CoopDriveEnv(ParallelEnv):
                               dtype=np.float32)
         return spaces.Box(0.0, 1.0, (MAX_TRACKS,), np.float32)
 
+    def observe_odometry(self) -> None:
+        """Add ``ego_status`` to the egos' observations from the next one on (what a
+        policy whose planner reads odometry asks for; :class:`PolicyTeam` calls it)."""
+        if not self.observe_ego_status:
+            self.observe_ego_status = True
+            self._obs_spaces = {a: self._observation_space(a) for a in self.possible_agents}
+
     def observation_space(self, agent: str) -> spaces.Space:
         return self._obs_spaces[agent]  # built once in __init__: the same object every call
 

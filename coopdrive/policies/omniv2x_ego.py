@@ -115,7 +115,20 @@ class Omniv2xEgo:
             obs["camera"], int(obs["nav"]),
             v2x=obs["v2x"] if self.params.v2x else None, v2x_mask=obs["v2x_mask"] if self.params.v2x else None,
             lanes=obs["map"] if self.use_map else None, lane_mask=obs["map_mask"] if self.use_map else None,
-            lane_points=self.model.cfg.lane_points)
+            lane_points=self.model.cfg.lane_points, ego_status=self._ego_status(obs))
+
+    @property
+    def observes_odometry(self) -> bool:
+        """Does the checkpoint's planner read ``obs["ego_status"]`` (its ``ego_status`` option)?"""
+        return bool(self.model.cfg.ego_status)
+
+    def _ego_status(self, obs: dict[str, Any]):
+        if not self.observes_odometry:
+            return None
+        if "ego_status" not in obs:
+            raise ValueError("this checkpoint's planner reads odometry (ego_status = true): the env must observe "
+                             "it (CoopDriveEnv(observe_ego_status=True); PolicyTeam asks for it)")
+        return obs["ego_status"]
 
     def plan(self, obs: dict[str, Any], ctx: Any) -> np.ndarray:
         """(6, 2) float32 step-wise displacements [m], ego frame; ``ctx`` is never read."""

@@ -33,6 +33,8 @@ class PolicyTeam:
                      for name in env.ego_names if name not in learners}
         self.rsus = {name: make_agent(rsu, role="rsu", overrides=rsu_overrides)
                      for name in env.rsu_names if name not in learners}
+        if any(getattr(p, "observes_odometry", False) for p in self.egos.values()):
+            env.observe_odometry()  # a planner reading ego_status gets it
 
     def reset(self, seed: int | None) -> tuple[dict, dict]:
         obs, infos = self.env.reset(seed=seed)

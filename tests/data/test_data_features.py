@@ -92,3 +92,33 @@ def test_float16_cache_and_bad_dtype(v2x_log_copy):
     assert next(iter(cache.arrays.values())).dtype == np.float16
     with pytest.raises(ValueError, match="dtype='int8'"):
         precompute_features(v2x_log_copy, _backbone(), dtype="int8")
+
+
+def test_two_runs_computing_one_cache_at_once_take_turns(v2x_log_copy):
+    # two trainings started together on one log: the second waits for the first's cache
+    # instead of clearing its temporary files mid-write
+    import threading
+
+    backbone = _backbone()
+    results, errors = [], []
+
+    def run():
+        try:
+            results.append(precompute_features(v2x_log_copy, backbone))
+        except Exception as e:  # noqa: BLE001 - reported below
+            errors.append(e)
+
+    CountingEncoder.calls = 0
+    threads = [threading.Thread(target=run) for _ in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert not errors and len(results) == 2
+    single = CountingEncoder.calls
+    precompute_features(v2x_log_copy, backbone)
+    assert CountingEncoder.calls == single  # the cache is complete: nothing recomputed
+    a, b = results
+    assert a.fingerprint == b.fingerprint and sorted(a.arrays) == sorted(b.arrays)
+    for name in a.arrays:
+        np.testing.assert_array_equal(a.arrays[name], b.arrays[name])
