@@ -1,5 +1,6 @@
 """Training throughput of the `small` planner: cached backbone features vs the frozen
-backbone run on every batch, both through omniv2x.train in the same process.
+backbone run on every batch, both through omniv2x.train in the same process; and the
+plan latency of the `omniv2x` ego policy inside the env step.
 
     python benchmarks/train.py            # full run (a few minutes on 2 cores)
     python benchmarks/train.py --quick    # under a minute
@@ -10,6 +11,10 @@ targets); the cached side's rows hold `camera_features` (the backbone's output, 
 once beforehand, as LogDataset(features=...) yields them) instead of the uint8 `camera`.
 samples/s is the median over the logging windows after the first (which holds the
 optimiser's one-off start-up); the ratio is cached over backbone.
+
+Plan latency: the shipped checkpoint (or --checkpoint) drives intersection-occluded with
+every RSU track sent; per policy step, the time of the ego's plan (building its batch
+from the observation and 20 Euler steps) and of the env step, medians over the steps.
 """
 
 from __future__ import annotations
@@ -66,11 +71,38 @@ def measure(name: str, data: dict, steps: int, batch: int, log_every: int) -> di
             "window_samples_per_s": windows, "wall_s": wall, "final_loss": result.metrics["loss"]}
 
 
+def plan_in_env(checkpoint: str, steps: int) -> dict:
+    """Median [ms] of the omniv2x ego's plan and of the env step, over ``steps`` policy steps."""
+    from coopdrive.environment.parallel import CoopDriveEnv
+    from coopdrive.policies.team import PolicyTeam
+
+    env = CoopDriveEnv("intersection-occluded")
+    overrides = (f"params.checkpoint={checkpoint}",) if checkpoint else ()
+    team = PolicyTeam(env, "omniv2x", "rsu-all", overrides)
+    obs, _ = team.reset(0)
+    team.actions(obs)  # the first plan loads the planner and warms torch up
+    plan_ms, step_ms = [], []
+    while len(plan_ms) < steps:
+        if not env.agents:
+            obs, _ = team.reset(len(plan_ms))
+        t0 = time.perf_counter()
+        actions = team.actions(obs)
+        t1 = time.perf_counter()
+        obs, *_ = env.step(actions)
+        t2 = time.perf_counter()
+        plan_ms.append(1e3 * (t1 - t0))
+        step_ms.append(1e3 * (t2 - t1))
+    plan, step = statistics.median(plan_ms), statistics.median(step_ms)
+    return {"checkpoint": checkpoint or "shipped", "steps": steps, "plan_ms": plan, "env_step_ms": step,
+            "plan_share": plan / (plan + step)}
+
+
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true", help="fewer steps and smaller batches (< 1 min)")
     parser.add_argument("--json", action="store_true", help="print one JSON object as the last line")
+    parser.add_argument("--checkpoint", default="", help="planner folder for the plan latency (default: shipped)")
     parser.add_argument("--threads", type=int, default=torch.get_num_threads(),
                         help="torch threads (default: torch's, %(default)s)")
     args = parser.parse_args(argv)
@@ -86,9 +118,10 @@ def main(argv: list[str] | None = None) -> dict:
     results = [measure("cached camera_features", features, steps, batch, log_every),
                measure("camera through the backbone", images, steps, batch, log_every)]
     ratio = results[0]["samples_per_s"] / results[1]["samples_per_s"]
+    in_env = plan_in_env(args.checkpoint, 10 if args.quick else 60)
     report = {"command": "benchmarks/train.py", "mode": "quick" if args.quick else "full",
               "preset": "small", "threads": torch.get_num_threads(), "rows_in_data": n,
-              "feature_cache_s": feature_s, "rows": results, "cached_over_backbone": ratio}
+              "feature_cache_s": feature_s, "rows": results, "cached_over_backbone": ratio, "plan_in_env": in_env}
     print(f"training the small planner, torch {torch.__version__}, {report['threads']} thread(s), "
           f"{report['mode']} run: {steps} steps of {batch} rows")
     print("| input | samples/s (median window) | wall |")
@@ -96,6 +129,9 @@ def main(argv: list[str] | None = None) -> dict:
     for r in results:
         print(f"| {r['mode']} | {r['samples_per_s']:.0f} | {r['wall_s']:.1f} s |")
     print(f"cached features train {ratio:.2f}x faster; caching {n} rows took {feature_s:.1f} s")
+    print(f"omniv2x ego in intersection-occluded ({in_env['checkpoint']} checkpoint, {in_env['steps']} steps): "
+          f"plan {in_env['plan_ms']:.1f} ms, env step {in_env['env_step_ms']:.1f} ms (median; the plan is "
+          f"{100 * in_env['plan_share']:.0f} % of a policy step)")
     if args.json:
         print(json.dumps(report))
     return report

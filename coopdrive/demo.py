@@ -1,7 +1,8 @@
 """``coopdrive demo``: the main job, end to end in under 3 minutes.
 
-The ego drives the occluded intersection three times per seed, with the RSU sending
-nothing, its risk-ranked tracks, or all its tracks at the scenario's byte budget; the
+The shipped OmniV2X planner (the ``omniv2x`` ego) drives the occluded intersection three
+times per seed, with the RSU sending nothing, its risk-ranked tracks, or all its tracks
+at the scenario's byte budget; the
 privileged expert (which sees through buildings) and the camera-only ego run beside it
 as references. It prints one table with 95 % intervals, writes a bar chart
 (``demo.png``), a JSON report with every row's per-episode records (``demo.json``) and
@@ -36,9 +37,9 @@ class DemoRow:
 
 
 ROWS = (
-    DemoRow("no V2X", "idm-v2x", "rsu-none"),
-    DemoRow("V2X: risk, {budget} B/s", "idm-v2x", "rsu-risk"),
-    DemoRow("V2X: all, {budget} B/s", "idm-v2x", "rsu-all"),
+    DemoRow("OmniV2X, no V2X", "omniv2x", "rsu-none"),
+    DemoRow("OmniV2X, V2X: risk, {budget} B/s", "omniv2x", "rsu-risk"),
+    DemoRow("OmniV2X, V2X: all, {budget} B/s", "omniv2x", "rsu-all"),
     DemoRow("expert (privileged)", "expert", "rsu-none"),
     DemoRow("camera only", "idm-camera", "rsu-none"),
 )

@@ -195,8 +195,8 @@ def dagger_round(recipe: TrainRecipe, r: int, out: Path, planner_dir: Path, work
     d = recipe.dagger
     rsu = agent_preset(d.rsu)
     resolved = env_source(d.scenario, "omniv2x", rsu)
-    source = EnvEpisodeSource(d.scenario, "omniv2x", rsu, ego_overrides=(f"params.checkpoint={planner_dir}",),
-                              expert_labels=True)
+    ego_overrides = (f"params.checkpoint={planner_dir}", f"params.v2x={str(recipe.planner.v2x).lower()}")
+    source = EnvEpisodeSource(d.scenario, "omniv2x", rsu, ego_overrides=ego_overrides, expert_labels=True)
     folder = out / DAGGER_DIR / f"round-{r}"
     specs = plan_specs(d.scenario, resolved.config, d.episodes, d.seed + r)
     request = {"scenario": d.scenario, "ego": "omniv2x", "rsu": rsu, "base_seed": d.seed + r, "workers": workers,
@@ -228,7 +228,7 @@ def train_recipe(recipe: TrainRecipe, out: str | Path, *, init: str | Path | Non
     for r in range(1, d.rounds + 1):
         figures = {"round": r - 1}
         if d.eval_episodes:
-            figures.update(closed_loop(d.scenario, d.rsu, current, d.eval_episodes, d.eval_seed))
+            figures.update(closed_loop(d.scenario, d.rsu, current, d.eval_episodes, d.eval_seed, recipe.planner.v2x))
             say(f"DAgger round {r - 1}: closed loop {figures['collision']:.1%} collisions, "
                 f"route completion {figures['route_completion']:.3f} over {d.eval_episodes} episodes")
         rounds.append(figures)
@@ -242,7 +242,7 @@ def train_recipe(recipe: TrainRecipe, out: str | Path, *, init: str | Path | Non
     if d.rounds:
         final = {"round": d.rounds}
         if d.eval_episodes:
-            final.update(closed_loop(d.scenario, d.rsu, current, d.eval_episodes, d.eval_seed))
+            final.update(closed_loop(d.scenario, d.rsu, current, d.eval_episodes, d.eval_seed, recipe.planner.v2x))
             say(f"DAgger round {d.rounds}: closed loop {final['collision']:.1%} collisions, "
                 f"route completion {final['route_completion']:.3f}")
         rounds.append(final)

@@ -107,7 +107,8 @@ def test_demo_writes_table_plot_gif_and_json(tmp_path):
     report = json.loads(proc.stdout.strip().splitlines()[-1])
     assert report["command"] == "demo"
     labels = [row["label"] for row in report["rows"]]
-    assert labels == ["no V2X", "V2X: risk, 1408 B/s", "V2X: all, 1408 B/s", "expert (privileged)", "camera only"]
+    assert labels == ["OmniV2X, no V2X", "OmniV2X, V2X: risk, 1408 B/s", "OmniV2X, V2X: all, 1408 B/s",
+                      "expert (privileged)", "camera only"]
     assert [f"row {k}/5: {label} " in proc.stderr for k, label in enumerate(labels, 1)] == [True] * 5
     assert report["rows"][0]["bytes_per_s"]["rsu_0"]["mean"] == 0  # "no V2X" sends nothing
     assert report["rows"][1]["bytes_per_s"]["rsu_0"]["mean"] > 0

@@ -98,3 +98,20 @@ def test_smoke_run_collects_trains_resumes_and_fine_tunes(tmp_path: Path):
                      str(logs), "--steps", "2", "--no-progress")
     assert fine.returncode == 0, fine.stderr
     assert f"initialised from {run / 'planner'}" in fine.stdout
+
+
+@pytest.mark.slow
+def test_a_dagger_round_labels_the_planners_rollouts_with_the_experts_plan(tmp_path: Path):
+    recipe = tmp_path / "tiny.toml"
+    recipe.write_text(TINY + '\n[dagger]\nscenario = "intersection-ego"\nrsu = "none"\nepisodes = 1\nseed = 2\n'
+                      'steps = 2\neval_episodes = 1\n')
+    run = tmp_path / "run"
+    done = train_cli("--recipe", str(recipe), "--out", str(run), "--logs", str(tmp_path / "logs"),
+                     "--dagger-rounds", "1", "--no-progress", "--json")
+    assert done.returncode == 0, done.stderr
+    summary = json.loads(done.stdout.strip().splitlines()[-1])
+    assert [r["round"] for r in summary["rows"]] == [0, 1] and all(r["episodes"] == 1 for r in summary["rows"])
+    manifest = json.loads((run / "dagger" / "round-1" / "manifest.json").read_text())
+    assert manifest["request"]["labels"] == "expert-plan" and manifest["request"]["dagger_round"] == 1
+    assert manifest["request"]["ego"] == "omniv2x"
+    assert (run / "dagger.json").is_file() and (run / "planner" / "config.json").is_file()
