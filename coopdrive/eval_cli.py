@@ -12,7 +12,8 @@ per-episode records unless ``--no-records``).
 
 With ``--log DIR`` the command scores planners open loop on logged rows instead
 (:mod:`coopdrive.eval_open_loop`): ``--ego`` then names open-loop planners
-(``constant-velocity``, ``expert`` / ``log``, ``checkpoint`` with ``--checkpoint``).
+(``constant-velocity``, ``expert`` / ``log``, ``checkpoint`` with ``--checkpoint``, and
+``checkpoint-no-v2x``: the same weights with the V2X objects left out).
 """
 
 from __future__ import annotations
@@ -35,7 +36,8 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--scenario", type=scenario, default="intersection-occluded", help=SCENARIO_HELP)
     p.add_argument("--ego", type=egos, default="expert",
                    help=f"ego {AGENT_HELP}; comma-separated for several rows (default expert). With --log: "
-                   "open-loop planners constant-velocity, expert (= log), checkpoint")
+                   "open-loop planners constant-velocity, expert (= log), checkpoint, checkpoint-no-v2x (the same "
+                   "weights without the V2X objects)")
     p.add_argument("--rsu", type=agents, default="none",
                    help=f"RSU {AGENT_HELP}; comma-separated for several rows (default none)")
     p.add_argument("--episodes", type=integer(1), default=20, help="episodes per row (default 20)")
@@ -82,7 +84,7 @@ def agents(text: str) -> list[str]:
         raise argparse.ArgumentTypeError(str(e)) from None
 
 
-OPEN_LOOP_ONLY = ("log", "checkpoint")  # open-loop planners (with --log) that are no agent preset
+OPEN_LOOP_ONLY = ("log", "checkpoint", "checkpoint-no-v2x")  # open-loop planners (with --log) that are no agent preset
 
 
 def egos(text: str) -> list[str]:

@@ -72,7 +72,8 @@ def log_planner(batch: dict, extras: list, generator: torch.Generator) -> torch.
 
 PLANNERS: dict[str, Planner] = {"constant-velocity": constant_velocity_planner, "expert": log_planner,
                                 "log": log_planner}
-BUILT_IN = tuple(PLANNERS) + ("checkpoint",)
+CHECKPOINT_PLANNERS = {"checkpoint": True, "checkpoint-no-v2x": False}  # name -> does it get the V2X objects
+BUILT_IN = tuple(PLANNERS) + tuple(CHECKPOINT_PLANNERS)
 
 
 def checkpoint_planner(path: str, steps: int = SAMPLE_STEPS, device: str = "cpu") -> tuple[Planner, Any]:
@@ -330,7 +331,7 @@ def run_open_loop(args) -> int:
     bad = [n for n in names if n not in BUILT_IN]
     if bad:
         raise ArgumentValueError("--ego", expected(bad[0], f"an open-loop planner ({', '.join(BUILT_IN)}) with --log"))
-    if "checkpoint" in names and not args.checkpoint:
+    if any(n in CHECKPOINT_PLANNERS for n in names) and not args.checkpoint:
         raise ArgumentValueError("--checkpoint", "--ego checkpoint needs --checkpoint PATH (an OmniV2X checkpoint folder)")
     if args.checkpoint and not (Path(args.checkpoint) / "config.json").exists() and not Path(args.checkpoint).is_dir():
         raise ArgumentValueError("--checkpoint", expected(args.checkpoint, "an OmniV2X checkpoint folder"))
@@ -339,13 +340,18 @@ def run_open_loop(args) -> int:
     kwargs = dataset_kwargs(args)
     rows = []
     for name in names:
-        use_map = False
-        if name == "checkpoint":
+        options: dict[str, Any] = {}
+        if name in CHECKPOINT_PLANNERS:
             planner, model = checkpoint_planner(args.checkpoint, steps=args.sample_steps, device=args.device)
-            use_map = bool(getattr(model.cfg, "use_map", False))
+            # the planner's own inputs: its MAP and odometry options, the V2X objects or not,
+            # and its frozen backbone's cached features (computed once per log)
+            options = {"use_map": bool(model.cfg.use_map), "ego_status": bool(model.cfg.ego_status),
+                       "features": model.context.visual.backbone}
+            if not CHECKPOINT_PLANNERS[name]:
+                options["v2x"] = False
         else:
             planner = PLANNERS[name]
-        dataset = LogDataset(args.log, split=args.split, use_map=use_map, **kwargs)
+        dataset = LogDataset(args.log, split=args.split, **options, **kwargs)
         if len(dataset) == 0:
             raise ArgumentValueError("--split", f"the {args.split!r} split of {args.log} has no rows "
                                                 f"({len(dataset.episodes)} episodes); try --split all")

@@ -73,3 +73,27 @@ def test_bad_open_loop_flags(log, argv, flag, capsys):
         code = e.code
     assert code == 2
     assert f"error: {flag}:" in capsys.readouterr().err
+
+
+def test_a_checkpoint_scores_with_and_without_its_v2x_objects(tmp_path, capsys):
+    # a V2X log and a tiny planner with odometry: both rows run through the CLI, with the
+    # planner's own inputs (its ego status; the V2X objects only in the first row)
+    import json
+
+    import omniv2x
+    from data_fixtures import V2X_SOURCE
+
+    from coopdrive.cli import main
+
+    log_dir = tmp_path / "v2x"
+    make_log(log_dir, V2X_SOURCE, episodes=2)
+    model = omniv2x.build_planner("small", d_model=32, n_blocks=1, n_heads=2, backbone_channels=(4,),
+                                  feature_dim=8, ego_status=True)
+    model.fit_normalizer(torch.randn(64, 6, 2, generator=torch.Generator().manual_seed(0)))
+    omniv2x.save_planner(model, tmp_path / "planner")
+    code = main(["eval", "--log", str(log_dir), "--split", "all", "--ego", "checkpoint,checkpoint-no-v2x",
+                 "--checkpoint", str(tmp_path / "planner"), "--json"])
+    assert code == 0
+    rows = json.loads(capsys.readouterr().out.strip().splitlines()[-1])["rows"]
+    assert [r["dataset"]["v2x"] for r in rows] == [True, False]
+    assert all(np.isfinite(r["l2_uniad"]["avg"]) for r in rows)
