@@ -14,6 +14,7 @@ fraction = 1.0            # share of the training split's episodes used (nested 
 
 [planner]
 preset = "small"          # an omniv2x preset
+kind = "flow"             # "flow" (OmniV2X) or "ar" (the paper's autoregressive ablation)
 v2x = true                # feed the V2X object tokens (the logs must have them)
 map = false               # feed the MAP lanes
 ego_status = false        # the odometry segment (speed, acceleration); off in the paper
@@ -64,6 +65,7 @@ class LogSpec:
 @dataclass(frozen=True)
 class PlannerSpec:
     preset: str = "small"
+    kind: Literal["flow", "ar"] = "flow"  # the rectified-flow planner, or the paper's autoregressive ablation
     v2x: bool = True  # the V2X object tokens enter the batch (ego-only logs have none either way)
     map: bool = False  # the MAP lanes enter the batch and the planner's lane tokeniser is built
     ego_status: bool = False  # the odometry context segment (off in the paper)

@@ -93,7 +93,7 @@ def build_model(recipe: TrainRecipe, init: str | Path | None, say: Callable[[str
 
     check_init(recipe, init)
     p = recipe.planner
-    model = omniv2x.build_planner(p.preset, use_map=p.map, ego_status=p.ego_status)
+    model = omniv2x.build_planner(p.preset, kind=p.kind, use_map=p.map, ego_status=p.ego_status)
     if init is not None:
         report = init_from_checkpoint(model, planner_path(init))
         say(f"initialised from {planner_path(init)}: {len(report.loaded)} tensors loaded"

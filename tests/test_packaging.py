@@ -31,6 +31,9 @@ def test_wheel_contains_packages_presets_and_asn1(wheel):
         assert f"coopdrive/presets/{preset.parent.name}/{preset.name}" in names
     assert "omniv2x/__init__.py" in names and "coopdrive/cli.py" in names
     assert any(n.startswith("coopdrive/v2x/asn1/") and n.endswith(".asn") for n in names)
+    # the shipped planner travels with the package: the omniv2x ego's default checkpoint
+    for name in ("config.json", "model.safetensors"):
+        assert f"coopdrive/checkpoints/omniv2x-small/{name}" in names
     entry_points = next(n for n in names if n.endswith("entry_points.txt"))
     assert "coopdrive = coopdrive.cli:main" in zipfile.ZipFile(wheel).read(entry_points).decode()
 

@@ -45,6 +45,7 @@ class Omniv2xParams:
 
     checkpoint: str = ""  # a planner folder (config.json + model.safetensors); "" = the shipped one
     steps: int = 20  # [1] Euler steps per plan
+    noise_scale: float = 1.0  # [1] scale of the flow's starting noise; 0 = the same plan for the same input
     v2x: bool = True  # give it obs["v2x"]; False: the same weights with the V2X context left out
     map: bool = True  # give it the MAP lanes, if its checkpoint was trained with them (use_map)
     device: str = "cpu"  # torch device it runs on ("cpu", "cuda", "cuda:1", ...)
@@ -52,6 +53,7 @@ class Omniv2xParams:
     def __post_init__(self) -> None:
         check(isinstance(self.steps, int) and not isinstance(self.steps, bool) and 1 <= self.steps <= 1000,
               "steps", self.steps, "an int in 1..1000")
+        check(self.noise_scale >= 0, "noise_scale", self.noise_scale, ">= 0")
         check(isinstance(self.device, str) and self.device.split(":")[0] in ("cpu", "cuda", "mps"),
               "device", self.device, "'cpu', 'cuda', 'cuda:N' or 'mps'")
 
@@ -156,8 +158,8 @@ class Omniv2xEgo:
         batch = collate([p.inputs(obs) for p, obs in zip(policies, obs_list)], first.params.device)
         kwargs = {}
         if isinstance(model, FlowPlanner):  # each ego's starting noise from its own generator
-            kwargs["noise"] = torch.cat([torch.randn((1, model.cfg.horizon, 2), generator=p.generator)
-                                         for p in policies])
+            kwargs["noise"] = first.params.noise_scale * torch.cat(
+                [torch.randn((1, model.cfg.horizon, 2), generator=p.generator) for p in policies])
         disp = model.sample(batch, steps=first.params.steps, **kwargs)  # (B, 6, 2) m
         out = disp.detach().to("cpu", torch.float32).numpy()
         return [np.ascontiguousarray(out[i]) for i in range(len(policies))]
