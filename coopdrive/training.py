@@ -28,9 +28,9 @@ ego policy: ``--ego-set params.checkpoint=out/planner``.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import shutil
-import sys
 from pathlib import Path
 from typing import Any, Callable
 
@@ -218,7 +218,8 @@ def train_recipe(recipe: TrainRecipe, out: str | Path, *, init: str | Path | Non
     folders = ensure_logs(recipe, logs_root, workers, progress, say)
     model = build_model(recipe, init, say)
     cfg = train_config(recipe, device)
-    summary: dict[str, Any] = {"recipe": jsonable(recipe_dict(recipe)), "init": None if init is None else str(init),
+    summary: dict[str, Any] = {"recipe": jsonable(dataclasses.asdict(recipe)),
+                               "init": None if init is None else str(init),
                                "logs": [str(f) for f in folders], "out": str(out)}
     summary["train"] = fit_and_train(model, recipe, folders, out, cfg, fit_normalizer=init is None, resume=resume,
                                      progress=progress, say=say)
@@ -253,14 +254,8 @@ def train_recipe(recipe: TrainRecipe, out: str | Path, *, init: str | Path | Non
     return summary
 
 
-def recipe_dict(recipe: TrainRecipe) -> dict:
-    import dataclasses
-
-    return dataclasses.asdict(recipe)
-
-
 def _replace_dir(src: Path, dst: Path) -> None:
-    """Copy ``src`` over ``dst`` atomically enough: a copy beside it, then two renames."""
+    """Copy ``src`` over ``dst``: a copy beside it, then two renames (a reader never sees half a planner)."""
     tmp = dst.with_name(dst.name + ".new")
     if tmp.exists():
         shutil.rmtree(tmp)
@@ -271,7 +266,3 @@ def _replace_dir(src: Path, dst: Path) -> None:
     tmp.rename(dst)
     if old.exists():
         shutil.rmtree(old)
-
-
-def _stderr(text: str) -> None:
-    print(text, file=sys.stderr)
