@@ -155,8 +155,6 @@ def load_planner(path: str | os.PathLike, config: str | PlannerConfig | dict | N
     conv backbone when the checkpoint was trained with a user backbone (its weights are
     in the checkpoint and are loaded into it).
     """
-    from safetensors.torch import load_file
-
     saved_kind, saved_cfg = read_config(path)
     if kind is not None and kind != saved_kind:
         raise CheckpointError(f"{path}: checkpoint is a {saved_kind!r} planner, asked for {kind!r}")
@@ -165,7 +163,6 @@ def load_planner(path: str | os.PathLike, config: str | PlannerConfig | dict | N
         if diff:
             lines = "\n".join(f"  {k}: checkpoint {a!r}, given {b!r}" for k, (a, b) in diff.items())
             raise CheckpointError(f"{path}: config mismatch in keys {sorted(diff)}:\n{lines}")
-    from safetensors import SafetensorError
 
     file = Path(path) / WEIGHTS_FILE
     saved = read_weight_shapes(path)
@@ -178,14 +175,7 @@ def load_planner(path: str | os.PathLike, config: str | PlannerConfig | dict | N
     if missing or unexpected or wrong:
         raise CheckpointError(f"{path}: weights do not fit the config: missing {missing[:10]}, "
                               f"unexpected {unexpected[:10]}, wrong shape {wrong[:10]}")
-    try:
-        state = load_file(str(file))
-    except (SafetensorError, OSError) as err:
-        raise CheckpointError(f"{file}: unreadable weights ({err})") from None
-    not_finite = sorted(k for k, v in state.items() if v.is_floating_point() and not torch.isfinite(v).all())
-    if not_finite:
-        more = f" (and {len(not_finite) - 1} more: {not_finite[1:6]})" if len(not_finite) > 1 else ""
-        raise CheckpointError(f"{file}: tensor {not_finite[0]!r} holds NaN or inf{more}")
+    state = _finite_weights(file)
     model = build_planner(saved_cfg, kind=saved_kind, backbone=backbone)
     model.load_state_dict(state, strict=True)
     return model.eval()
@@ -222,6 +212,23 @@ def _fresh_prefixes(fresh: set[str], all_keys: list[str]) -> list[str]:
     return sorted(out)
 
 
+def _finite_weights(file: Path, keys=None) -> dict[str, torch.Tensor]:
+    """The tensors of a weights file, checked readable and (those in ``keys``, default all) finite."""
+    from safetensors import SafetensorError
+    from safetensors.torch import load_file
+
+    try:
+        state = load_file(str(file))
+    except (SafetensorError, OSError) as err:
+        raise CheckpointError(f"{file}: unreadable weights ({err})") from None
+    not_finite = sorted(k for k in (state if keys is None else keys)
+                        if state[k].is_floating_point() and not torch.isfinite(state[k]).all())
+    if not_finite:
+        more = f" (and {len(not_finite) - 1} more: {not_finite[1:6]})" if len(not_finite) > 1 else ""
+        raise CheckpointError(f"{file}: tensor {not_finite[0]!r} holds NaN or inf{more}")
+    return state
+
+
 def init_from_checkpoint(model: PlannerBase, path: str | os.PathLike) -> InitReport:
     """Copy into `model` every weight and buffer of the checkpoint folder `path` it has a
     place for (the displacement normaliser included), leaving the rest freshly initialised.
@@ -230,8 +237,6 @@ def init_from_checkpoint(model: PlannerBase, path: str | os.PathLike) -> InitRep
     name but another shape is a CheckpointError naming each such key with both shapes (a
     different d_model, horizon, ...); so is a checkpoint with no tensor in common.
     """
-    from safetensors import SafetensorError
-    from safetensors.torch import load_file
 
     read_config(path)  # a readable planner checkpoint, whatever its config
     file = Path(path) / WEIGHTS_FILE
@@ -245,13 +250,7 @@ def init_from_checkpoint(model: PlannerBase, path: str | os.PathLike) -> InitRep
     if not loaded:
         raise CheckpointError(f"{path}: the checkpoint shares no tensor name with the model "
                               f"(checkpoint has {sorted(saved)[:5]}..., model {sorted(own)[:5]}...)")
-    try:
-        state = load_file(str(file))
-    except (SafetensorError, OSError) as err:
-        raise CheckpointError(f"{file}: unreadable weights ({err})") from None
-    not_finite = sorted(k for k in loaded if state[k].is_floating_point() and not torch.isfinite(state[k]).all())
-    if not_finite:
-        raise CheckpointError(f"{file}: tensor(s) {not_finite[:6]} hold NaN or inf")
+    state = _finite_weights(file, loaded)
     with torch.no_grad():
         for key in loaded:
             own[key].copy_(state[key])  # state_dict() tensors share storage with the model
