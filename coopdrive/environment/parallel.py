@@ -178,7 +178,8 @@ class CoopDriveEnv(ParallelEnv):
         for rs in self.roadside.values():
             rs.reset(occluders)
             rs.scan(self.snapshot, self.rng_sense)
-        self.progress = {n: self.world.ego_status(i).progress_m for i, n in enumerate(self.ego_names)}
+        self._statuses = self._ego_statuses()
+        self.progress = {n: self._statuses[i].progress_m for i, n in enumerate(self.ego_names)}
         self.motion = {n: [self._speed_heading(i)] for i, n in enumerate(self.ego_names)}
         # (this policy step's speed, the previous step's) per ego [m/s]: its ego status
         self.ego_speeds = {n: (ego_speed_mps(self.snapshot, self.snapshot.ego_rows[i]), None)
@@ -226,6 +227,7 @@ class CoopDriveEnv(ParallelEnv):
         for i, name in enumerate(self.ego_names):
             v = ego_speed_mps(self.snapshot, self.snapshot.ego_rows[i])
             self.ego_speeds[name] = (v, self.ego_speeds[name][0])
+        self._statuses = self._ego_statuses()
         self._receive(t1)
         self._sense_egos()
         return self._outcome(sent_bytes)
@@ -285,6 +287,11 @@ class CoopDriveEnv(ParallelEnv):
                 e = self.origin.geodetic_to_enu(bsm.lat_deg, bsm.lon_deg, 0.0)
                 rs.ego_bsm[d.sender] = (d.arrival_s, bsm, np.array([float(e[0]), float(e[1])]))
 
+    def _ego_statuses(self) -> list:
+        """Every ego's :class:`~coopdrive.sim.ego.EgoStatus` now (route projection: computed
+        once per step, read by the outcome, the observations and the infos)."""
+        return [self.world.ego_status(i) for i in range(len(self.ego_names))]
+
     def _sense_egos(self) -> None:
         for i, name in enumerate(self.ego_names):
             self.onboard[name].sense(self.snapshot, self.snapshot.ego_rows[i], self.rng_gnss)
@@ -301,7 +308,7 @@ class CoopDriveEnv(ParallelEnv):
         for i, name in enumerate(self.ego_names):
             if name not in self.agents:
                 continue
-            status = self.world.ego_status(i)
+            status = self._statuses[i]
             row = self.snapshot.ego_rows[i]
             speeds, headings = (np.array(v) for v in zip(*self.motion[name]))
             yaw = np.diff(np.unwrap(headings)) / FRAME_DT_S
@@ -343,7 +350,7 @@ class CoopDriveEnv(ParallelEnv):
         if agent in self.onboard:
             i = self.ego_names.index(agent)
             speed = self.world.ego_pose(i)[2] if self.observe_speed else None
-            obs = self.onboard[agent].observation(self.snapshot, int(self.world.nav_command(i)), speed)
+            obs = self.onboard[agent].observation(self.snapshot, int(self._statuses[i].nav), speed)
             if self.observe_ego_status:
                 obs["ego_status"] = ego_status(*self.ego_speeds[agent])  # (2,) float32
             return obs
@@ -360,7 +367,7 @@ class CoopDriveEnv(ParallelEnv):
                     "bytes_sent": int(sent), "bytes_sent_total": int(stats.bytes_sent),
                     "messages_sent": int(stats.messages_sent)}
         i = self.ego_names.index(agent)
-        status = self.world.ego_status(i)
+        status = self._statuses[i]
         hidden, hidden_tracked = self._hidden_counts(i)
         info = {
             **{f"term_{k}": float(terms[k]) for k in TERMS},

@@ -100,15 +100,21 @@ def time_to_collision(snap: Snapshot, row: int) -> float:
     if not others.size:
         return math.inf
     t = np.arange(0.0, TTC_HORIZON_S + 1e-9, TTC_DT_S)  # (K,)
-    k = t.size
-    ego = box_corners(snap.position[row] + t[:, None] * snap.velocity[row], np.full(k, snap.heading[row]),
-                      np.full(k, snap.length[row]), np.full(k, snap.width[row]))  # (K, 4, 2)
+    ego_xy = snap.position[row] + t[:, None] * snap.velocity[row]  # (K, 2)
     pos = snap.position[others][None] + t[:, None, None] * snap.velocity[others][None]  # (K, N, 2)
-    rep = lambda a: np.broadcast_to(a[others], (k, others.size)).reshape(-1)  # noqa: E731
-    them = box_corners(pos.reshape(-1, 2), rep(snap.heading), rep(snap.length), rep(snap.width))  # (K*N, 4, 2)
-    ego_at = np.broadcast_to(ego[:, None], (k, others.size, 4, 2)).reshape(-1, 4, 2)  # (K*N, 4, 2)
-    hit = paired_boxes_overlap(ego_at, them).reshape(k, others.size).any(axis=1)  # (K,)
-    return float(t[np.argmax(hit)]) if hit.any() else math.inf
+    # broad phase: boxes whose centres lie farther apart than their half-diagonals summed
+    # cannot overlap, so only the pairs within reach get the exact test (the same answer)
+    reach = 0.5 * (math.hypot(snap.length[row], snap.width[row]) + np.hypot(snap.length[others], snap.width[others]))
+    near_k, near_n = np.nonzero(np.hypot(*(pos - ego_xy[:, None]).transpose(2, 0, 1)) <= reach[None] + 1e-9)
+    if not near_k.size:
+        return math.inf
+    m = near_k.size
+    ego = box_corners(ego_xy[near_k], np.full(m, snap.heading[row]), np.full(m, snap.length[row]),
+                      np.full(m, snap.width[row]))  # (M, 4, 2)
+    n = others[near_n]
+    them = box_corners(pos[near_k, near_n], snap.heading[n], snap.length[n], snap.width[n])  # (M, 4, 2)
+    hit = paired_boxes_overlap(ego, them)  # (M,)
+    return float(t[near_k[hit].min()]) if hit.any() else math.inf
 
 
 def comfort_terms(speeds: np.ndarray, yaw_rates: np.ndarray, dt_s: float) -> tuple[float, float]:

@@ -3,6 +3,7 @@ each against a value worked out by hand."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -26,6 +27,20 @@ def scene(*users: tuple[float, float, float, float, float]) -> Snapshot:
 
 
 EGO = (0.0, 0.0, 0.0, 10.0, 0.0)  # at the origin, heading east at 10 m/s
+
+
+def brute_force_ttc(snap: Snapshot, row: int) -> float:
+    """Every road user against the ego at every instant of the horizon: the reference."""
+    from coopdrive.geometry import box_corners, paired_boxes_overlap
+
+    for t in np.arange(0.0, TTC_HORIZON_S + 1e-9, TTC_DT_S):
+        xy = snap.position + t * snap.velocity
+        boxes = box_corners(xy, snap.heading, snap.length, snap.width)
+        hit = paired_boxes_overlap(np.broadcast_to(boxes[row], boxes.shape), boxes)
+        hit[row] = False
+        if hit.any():
+            return float(t)
+    return math.inf
 
 
 # ---------------------------------------------------------------- at fault
@@ -115,3 +130,18 @@ def test_the_reward_is_the_weighted_sum_of_the_terms():
 def test_reward_weights_of_the_wrong_sign_are_refused(field, value):
     with pytest.raises(ConfigError, match=f"{field}="):
         RewardConfig(**{field: value})
+
+
+def test_time_to_collision_equals_testing_every_pair_at_every_instant_on_random_scenes():
+    rng = np.random.default_rng(7)
+    found = 0
+    for _ in range(200):
+        n = int(rng.integers(1, 12))
+        users = np.column_stack([rng.uniform(-40, 40, (n, 2)), rng.uniform(-np.pi, np.pi, n),
+                                 rng.uniform(-12, 12, (n, 2))])
+        snap = dataclasses.replace(scene(*map(tuple, users)), length=rng.uniform(0.5, 12.0, n),
+                                   width=rng.uniform(0.5, 2.6, n))
+        want = brute_force_ttc(snap, 0)
+        assert time_to_collision(snap, 0) == want
+        found += math.isfinite(want)
+    assert 20 < found < 180  # the scenes hold both collisions and misses
