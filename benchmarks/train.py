@@ -53,12 +53,12 @@ def cached(model: omniv2x.PlannerBase, data: dict, chunk: int = 64) -> dict:
     return {k: v for k, v in data.items() if k != "camera"} | {"camera_features": feats}
 
 
-def measure(name: str, data: dict, steps: int, batch: int, log_every: int) -> dict:
+def measure(name: str, data: dict, steps: int, batch: int, log_every: int, device: str = "cpu") -> dict:
     torch.manual_seed(0)
     model = omniv2x.build_planner("small")
     model.fit_normalizer(data["disp"])
     cfg = TrainConfig(steps=steps, batch_size=batch, warmup_steps=min(10, steps), log_every=log_every,
-                      checkpoint_every=steps, device="cpu")
+                      checkpoint_every=steps, device=device)
     with tempfile.TemporaryDirectory() as out:
         t0 = time.perf_counter()
         result = train(model, data, cfg, out, progress=False)
