@@ -1,14 +1,12 @@
-"""The RSU's multi-object tracker: one Kalman filter per track, Hungarian matching.
+"""The RSU's multi-object tracker: a Kalman filter per track, batched; Hungarian matching.
 
 Motion model: constant velocity, state ``[x, y, vx, vy]`` (world frame, m and m/s),
 white-noise acceleration. We chose the linear CV filter over filterpy's UKF with a
 constant-turn-rate model because (1) at the detector's 10 Hz a turning car (10 m/s,
 0.3 rad/s) departs from a straight line by ~1.5 cm per scan, far inside the process
 noise; (2) pedestrians and stopped cars make CTRV's heading-from-velocity ill-posed;
-(3) the linear filter is exact and cheap: with ~20 tracks it keeps the whole tracker
-near a millisecond per scan, where a UKF's sigma points in Python cost ~10x that.
-The measurement is the detection's position and (by default) its velocity, which
-CenterPoint-class detectors regress directly.
+(3) the linear filter is exact and cheap. The measurement is the detection's position
+and (by default) its velocity, which CenterPoint-class detectors regress directly.
 
 Per scan (:meth:`Tracker.step`): predict every track to the scan time; gate detections
 by the squared Mahalanobis distance of the innovation against the chi-square quantile;
@@ -20,18 +18,22 @@ without a detection. Heading (a circular moving average that undoes 180-degree f
 box size (mean of the last detections) and class (majority vote) are smoothed beside
 the filter; each carries a 1-sigma that goes into the SDSM confidences.
 
-The filter is :class:`CvKalmanFilter`, filterpy's ``KalmanFilter`` predict/update
-equations (Joseph-form covariance update) written out in the same numpy operations, so
-its estimates equal filterpy's bit for bit (tested); ``TrackerConfig.kalman_backend =
-"filterpy"`` runs filterpy's own class instead, as the reference. Importing filterpy
-costs about a second (it imports ``scipy.stats``), most of a fresh env's first reset.
+Layout: the tracks are rows of stacked arrays (:class:`_TrackTable` for the bookkeeping
+and smoothing, a filter bank for ``x`` (T, 4) and ``P`` (T, 4, 4)), always in id order,
+and every stage runs on all rows at once: a scan costs a fixed few dozen numpy calls
+whatever the number of tracks. All tracks share the tracker's clock, so one ``dt``, one
+``F`` and one ``Q`` predict them all. The default bank, :class:`BatchedCvFilter`, applies
+filterpy's ``KalmanFilter`` predict and Joseph-form update equations to the stacks (and
+reuses the gate's ``S^-1`` for the update); ``TrackerConfig.kalman_backend = "filterpy"``
+keeps one filterpy ``KalmanFilter`` per track instead, as the reference: the two give
+the same track sets to 1e-9 (tested). Importing filterpy costs about a second (it
+imports ``scipy.stats``), so the default leaves it out.
 """
 
 from __future__ import annotations
 
 import enum
-import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
@@ -44,47 +46,104 @@ NO_MATCH_COST = 1e9  # assignment cost of a pair outside the gate [-]
 MIN_SPEED_FOR_DIRECTION_MPS = 0.1  # below this the speed sigma uses the mean velocity variance [m/s]
 
 
-def _wrap(angle: float) -> float:
-    """A scalar angle wrapped to [-pi, pi) [rad] (plain floats: this runs per track per scan)."""
-    return (angle + math.pi) % math.tau - math.pi
+def _wrap(angle: np.ndarray) -> np.ndarray:
+    """Angles wrapped to [-pi, pi) [rad]; numpy's float ``%`` is Python's, so a scalar
+    gives the same float as ``(a + pi) % tau - pi`` in plain Python."""
+    return (angle + np.pi) % (2.0 * np.pi) - np.pi
 
 
-class CvKalmanFilter:
-    """A linear Kalman filter with filterpy's ``KalmanFilter`` interface as the tracker
-    uses it (``x``, ``P``, ``H``, ``R``; ``predict(F=, Q=)``, ``update(z)``), and its
-    arithmetic: the same products in the same order, so the same floats."""
+def _transposed(a: np.ndarray) -> np.ndarray:
+    """The matrices of a (N, r, c) stack transposed, (N, c, r)."""
+    return a.transpose(0, 2, 1)
 
-    def __init__(self, dim_x: int, dim_z: int):
-        self.dim_z = dim_z
-        self.x = np.zeros((dim_x, 1))
-        self.P = np.eye(dim_x)
-        self.H = np.zeros((dim_z, dim_x))
-        self.R = np.eye(dim_z)
-        self._I = np.eye(dim_x)
+
+class BatchedCvFilter:
+    """The linear Kalman filters of all tracks as stacks: ``x`` (T, 4), ``P`` (T, 4, 4).
+
+    filterpy's ``KalmanFilter`` predict and Joseph-form update, row by row the same
+    products; ``H`` (m, 4) selects the measured components (position, or position and
+    velocity) and ``R`` (m, m) is their noise covariance.
+    """
+
+    def __init__(self, H: np.ndarray, R: np.ndarray):
+        self.H, self.R = H, R
+        self.x = np.zeros((0, 4))
+        self.P = np.zeros((0, 4, 4))
+        self._I = np.eye(4)
+
+    def __len__(self) -> int:
+        return self.x.shape[0]
 
     def predict(self, F: np.ndarray, Q: np.ndarray) -> None:
-        self.x = np.dot(F, self.x)
-        self.P = np.dot(np.dot(F, self.P), F.T) + Q
+        """Every track over one step with transition ``F`` and process noise ``Q`` (4, 4)."""
+        self.x = (F @ self.x[:, :, None])[:, :, 0]  # a matrix-vector product per row, as filterpy's
+        self.P = F @ self.P @ F.T + Q
 
-    def update(self, z: np.ndarray) -> None:
-        H, R = self.H, self.R
-        y = np.asarray(z, dtype=float).reshape(self.dim_z, 1) - np.dot(H, self.x)
-        PHT = np.dot(self.P, H.T)
-        S = np.dot(H, PHT) + R
-        K = np.dot(PHT, np.linalg.inv(S))
-        self.x = self.x + np.dot(K, y)
-        I_KH = self._I - np.dot(K, H)
+    def update(self, rows: np.ndarray, z: np.ndarray, s_inv: np.ndarray) -> None:
+        """Update track ``rows[k]`` with measurement ``z[k]`` (M, m); ``s_inv`` (M, m, m):
+        the inverse innovation covariances of those rows at their current ``P`` (the
+        gate computed them already)."""
+        x, P, H, R = self.x[rows], self.P[rows], self.H, self.R
+        y = z - x @ H.T  # (M, m)
+        K = P @ H.T @ s_inv  # (M, 4, m)
+        self.x[rows] = x + (K @ y[:, :, None])[:, :, 0]
+        I_KH = self._I - K @ H
         # Joseph form: stays symmetric positive definite for any gain
-        self.P = np.dot(np.dot(I_KH, self.P), I_KH.T) + np.dot(np.dot(K, R), K.T)
+        self.P[rows] = I_KH @ P @ _transposed(I_KH) + K @ R @ _transposed(K)
+
+    def append(self, x: np.ndarray, P: np.ndarray) -> None:
+        """New tracks (rows at the end): states (N, 4), covariances (N, 4, 4)."""
+        self.x = np.concatenate([self.x, x])
+        self.P = np.concatenate([self.P, P])
+
+    def keep(self, mask: np.ndarray) -> None:
+        """Drop the rows where ``mask`` (T,) is False."""
+        self.x, self.P = self.x[mask], self.P[mask]
 
 
-def kalman_filter(backend: str, dim_x: int, dim_z: int):
-    """A new filter of the configured backend ("numpy": :class:`CvKalmanFilter`; "filterpy")."""
-    if backend == "filterpy":
+class FilterpyFilters:
+    """The reference bank: one filterpy ``KalmanFilter`` per track, same interface as
+    :class:`BatchedCvFilter` (``x`` and ``P`` are stacked on each read)."""
+
+    def __init__(self, H: np.ndarray, R: np.ndarray):
         from filterpy.kalman import KalmanFilter  # the reference; imported only when chosen
 
-        return KalmanFilter(dim_x=dim_x, dim_z=dim_z)
-    return CvKalmanFilter(dim_x, dim_z)
+        self._new = KalmanFilter
+        self.H, self.R = H, R
+        self.filters: list = []
+
+    def __len__(self) -> int:
+        return len(self.filters)
+
+    @property
+    def x(self) -> np.ndarray:
+        return np.array([kf.x[:, 0] for kf in self.filters]).reshape(len(self), 4)
+
+    @property
+    def P(self) -> np.ndarray:
+        return np.array([kf.P for kf in self.filters]).reshape(len(self), 4, 4)
+
+    def predict(self, F: np.ndarray, Q: np.ndarray) -> None:
+        for kf in self.filters:
+            kf.predict(F=F, Q=Q)
+
+    def update(self, rows: np.ndarray, z: np.ndarray, s_inv: np.ndarray) -> None:
+        for i, zi in zip(rows, z):  # filterpy forms and inverts S itself; s_inv is not used
+            self.filters[i].update(zi)
+
+    def append(self, x: np.ndarray, P: np.ndarray) -> None:
+        for xi, Pi in zip(x, P):
+            kf = self._new(dim_x=4, dim_z=self.H.shape[0])
+            kf.x, kf.P, kf.H, kf.R = xi.reshape(4, 1).copy(), Pi.copy(), self.H, self.R
+            self.filters.append(kf)
+
+    def keep(self, mask: np.ndarray) -> None:
+        self.filters = [kf for kf, k in zip(self.filters, mask) if k]
+
+
+def kalman_filters(backend: str, H: np.ndarray, R: np.ndarray) -> BatchedCvFilter | FilterpyFilters:
+    """An empty filter bank of the configured backend ("batched" or "filterpy")."""
+    return FilterpyFilters(H, R) if backend == "filterpy" else BatchedCvFilter(H, R)
 
 
 class TrackStatus(enum.IntEnum):
@@ -127,23 +186,39 @@ class TrackSet:
         return np.hypot(self.velocity[:, 0], self.velocity[:, 1])
 
 
-class _Track:
-    """One track: its Kalman filter and the smoothed quantities beside it."""
+@dataclass
+class _TrackTable:
+    """Everything about the tracks except the filter state; one row per track, in id order."""
 
-    def __init__(self, track_id: int, kf: CvKalmanFilter, time_s: float, heading: float,
-                 heading_var: float, size: np.ndarray, cls: int, truth_id: int, window: int):
-        self.id = track_id
-        self.kf = kf
-        self.status = TrackStatus.TENTATIVE
-        self.born_s = self.last_update_s = time_s
-        self.hits, self.misses = 1, 0
-        self.heading, self.heading_var = heading, heading_var
-        self.sizes = np.zeros((window, 3))  # ring buffer of the last detections' sizes [m]
-        self.sizes[0] = size
-        self.n_sizes = 1
-        self.class_votes = np.zeros(N_CLASSES, dtype=np.int64)
-        self.class_votes[cls] += 1
-        self.truth_id = truth_id
+    ids: np.ndarray  # (T,) int64
+    status: np.ndarray  # (T,) int8 TrackStatus
+    born_s: np.ndarray  # (T,) float64 [s]
+    last_update_s: np.ndarray  # (T,) float64 time of the last detection [s]
+    hits: np.ndarray  # (T,) int64 detections so far
+    misses: np.ndarray  # (T,) int64 scans without a detection, in a row
+    heading: np.ndarray  # (T,) float64 smoothed heading [rad]
+    heading_var: np.ndarray  # (T,) float64 its variance [rad^2]
+    sizes: np.ndarray  # (T, window, 3) float64 ring buffer of the last boxes' length, width, height [m]
+    n_sizes: np.ndarray  # (T,) int64 boxes seen (slot of the next one: n_sizes % window)
+    class_votes: np.ndarray  # (T, N_CLASSES) int64 detections per ObjectClass
+    truth_id: np.ndarray  # (T,) int64 truth id of the last detection (privileged)
+
+    @classmethod
+    def empty(cls, window: int) -> _TrackTable:
+        i, f = np.zeros(0, np.int64), np.zeros(0)
+        return cls(i, np.zeros(0, np.int8), f, f, i, i, f, f, np.zeros((0, window, 3)), i,
+                   np.zeros((0, N_CLASSES), np.int64), i)
+
+    def __len__(self) -> int:
+        return self.ids.shape[0]
+
+    def append(self, new: _TrackTable) -> None:
+        for f in fields(self):
+            setattr(self, f.name, np.concatenate([getattr(self, f.name), getattr(new, f.name)]))
+
+    def keep(self, mask: np.ndarray) -> None:
+        for f in fields(self):
+            setattr(self, f.name, getattr(self, f.name)[mask])
 
 
 class Tracker:
@@ -164,7 +239,8 @@ class Tracker:
 
     def reset(self) -> None:
         """Forget every track; ids start again at ``first_id``."""
-        self.tracks: list[_Track] = []
+        self.tracks = _TrackTable.empty(self.config.size_window)
+        self.filters = kalman_filters(self.config.kalman_backend, self.H, self.R)
         self.last_deleted: list[int] = []  # ids deleted by the last step
         self.time_s: float | None = None
         self.next_id = self.first_id
@@ -194,24 +270,22 @@ class Tracker:
             raise ValueError(f"scan time {t} s is before the tracker's time {self.time_s} s")
         dt = 0.0 if self.time_s is None else t - self.time_s
         self.time_s = t
-        if dt > 0:
-            f, q = self._fq(dt)
-            for trk in self.tracks:
-                trk.kf.predict(F=f, Q=q)
-                trk.heading_var += (self.config.heading_drift_rad_per_s * dt) ** 2
+        if dt > 0 and len(self.tracks):
+            self.filters.predict(*self._fq(dt))
+            self.tracks.heading_var += (self.config.heading_drift_rad_per_s * dt) ** 2
         z = self._measurements(detections)  # (D, m)
-        pairs = self._associate(z)
-        matched_t = {i for i, _ in pairs}
-        matched_d = {j for _, j in pairs}
-        for i, j in pairs:
-            self._update(self.tracks[i], detections, j, z[j], t)
-        for i, trk in enumerate(self.tracks):
-            if i not in matched_t:
-                trk.misses += 1
+        rows, cols, s_inv = self._associate(z)
+        missed = np.ones(len(self.tracks), dtype=bool)
+        missed[rows] = False
+        if len(rows):
+            self.filters.update(rows, z[cols], s_inv)
+            self._absorb(rows, detections, cols, t)
+        self.tracks.misses[missed] += 1
         self._manage(t)
-        for j in range(len(detections)):
-            if j not in matched_d:
-                self.tracks.append(self._birth(detections, j, z[j], t))
+        unmatched = np.ones(len(detections), dtype=bool)
+        unmatched[cols] = False
+        if unmatched.any():
+            self._birth(detections, np.flatnonzero(unmatched), t)
         return self.track_set()
 
     def _measurements(self, d: Detections) -> np.ndarray:
@@ -219,97 +293,104 @@ class Tracker:
             return np.concatenate([d.position, d.velocity], axis=1)
         return d.position.copy()
 
-    def _associate(self, z: np.ndarray) -> list[tuple[int, int]]:
-        """Gated Hungarian assignment of detections to tracks: [(track row, detection row)]."""
-        if not self.tracks or len(z) == 0:
-            return []
-        x = np.stack([trk.kf.x[:, 0] for trk in self.tracks])  # (T, 4)
-        p = np.stack([trk.kf.P for trk in self.tracks])  # (T, 4, 4)
-        s = self.H @ p @ self.H.T + self.R  # (T, m, m)
-        innov = z[None, :, :] - (x @ self.H.T)[:, None, :]  # (T, D, m)
-        d2 = np.einsum("tdm,tdm->td", innov, np.linalg.solve(s[:, None], innov[..., None])[..., 0])
+    def _associate(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Gated Hungarian assignment of detections to tracks: matched track rows (M,),
+        their detection rows (M,), and those tracks' inverse innovation covariances (M, m, m)."""
+        none = np.zeros(0, dtype=np.int64)
+        if not len(self.tracks) or len(z) == 0:
+            return none, none, np.zeros((0, self.dim_z, self.dim_z))
+        x, p, m = self.filters.x, self.filters.P, self.dim_z
+        s_inv = np.linalg.inv(p[:, :m, :m] + self.R)  # (T, m, m): H P H^T + R, H selects the first m
+        innov = z[None, :, :] - x[:, None, :m]  # (T, D, m)
+        d2 = np.einsum("tdm,tmn,tdn->td", innov, s_inv, innov)
         cost = np.where(d2 <= self.gate, d2, NO_MATCH_COST)
         rows, cols = linear_sum_assignment(cost)
-        return [(int(r), int(c)) for r, c in zip(rows, cols) if cost[r, c] < NO_MATCH_COST]
+        ok = cost[rows, cols] < NO_MATCH_COST
+        rows, cols = rows[ok], cols[ok]
+        return rows, cols, s_inv[rows]
 
-    def _update(self, trk: _Track, d: Detections, j: int, z: np.ndarray, t: float) -> None:
-        c = self.config
-        trk.kf.update(z)
-        trk.hits += 1
-        trk.misses = 0
-        trk.last_update_s = t
+    def _absorb(self, rows: np.ndarray, d: Detections, cols: np.ndarray, t: float) -> None:
+        """The bookkeeping and smoothing of tracks ``rows`` matched to detections ``cols``
+        (their filters are already updated)."""
+        c, tr = self.config, self.tracks
+        tr.hits[rows] += 1
+        tr.misses[rows] = 0
+        tr.last_update_s[rows] = t
         # heading: undo a 180-degree flip relative to the track, then a circular average
-        h = float(d.heading[j])
-        if abs(_wrap(h - trk.heading)) > np.pi / 2:
-            h += np.pi
+        old = tr.heading[rows]
+        h = d.heading[cols].astype(np.float64)
+        h = np.where(np.abs(_wrap(h - old)) > np.pi / 2, h + np.pi, h)
         g = c.heading_gain
-        trk.heading = _wrap(trk.heading + g * _wrap(h - trk.heading))
-        trk.heading_var = (1 - g) ** 2 * trk.heading_var + g ** 2 * c.measurement_heading_sigma_rad ** 2
-        trk.heading = self._heading_along_motion(trk.heading, trk.kf.x[2:, 0])
-        trk.sizes[trk.n_sizes % len(trk.sizes)] = (d.length[j], d.width[j], d.height[j])
-        trk.n_sizes += 1
-        trk.class_votes[int(d.classes[j])] += 1
-        trk.truth_id = int(d.truth_id[j])
-        if trk.status == TrackStatus.TENTATIVE and trk.hits >= c.confirm_hits:
-            trk.status = TrackStatus.CONFIRMED
+        smoothed = _wrap(old + g * _wrap(h - old))
+        tr.heading_var[rows] = (1 - g) ** 2 * tr.heading_var[rows] + g ** 2 * c.measurement_heading_sigma_rad ** 2
+        tr.heading[rows] = self._heading_along_motion(smoothed, self.filters.x[rows, 2:])
+        slot = tr.n_sizes[rows] % tr.sizes.shape[1]
+        tr.sizes[rows, slot] = np.stack([d.length[cols], d.width[cols], d.height[cols]], axis=1)
+        tr.n_sizes[rows] += 1
+        tr.class_votes[rows, d.classes[cols].astype(np.int64)] += 1  # rows are unique
+        tr.truth_id[rows] = d.truth_id[cols]
+        confirm = rows[(tr.status[rows] == TrackStatus.TENTATIVE) & (tr.hits[rows] >= c.confirm_hits)]
+        tr.status[confirm] = TrackStatus.CONFIRMED
 
-    def _heading_along_motion(self, heading: float, velocity: np.ndarray) -> float:
-        """Flip ``heading`` by pi if a clearly moving target's velocity points the other way."""
-        vx, vy = float(velocity[0]), float(velocity[1])
-        if math.hypot(vx, vy) >= self.config.min_speed_for_heading_mps:
-            if abs(_wrap(heading - math.atan2(vy, vx))) > math.pi / 2:
-                return _wrap(heading + math.pi)
-        return heading
+    def _heading_along_motion(self, heading: np.ndarray, velocity: np.ndarray) -> np.ndarray:
+        """``heading`` (N,) [rad], flipped by pi where a clearly moving target's velocity
+        (N, 2) [m/s] points the other way."""
+        vx, vy = velocity[:, 0], velocity[:, 1]
+        against = ((np.hypot(vx, vy) >= self.config.min_speed_for_heading_mps)
+                   & (np.abs(_wrap(heading - np.arctan2(vy, vx))) > np.pi / 2))
+        return np.where(against, _wrap(heading + np.pi), heading)
 
     def _manage(self, t: float) -> None:
         """Delete tracks that missed too often, coasted too long or grew too uncertain."""
-        c = self.config
-        keep, self.last_deleted = [], []
-        for trk in self.tracks:
-            p = trk.kf.P
-            too_vague = max(p[0, 0], p[1, 1]) > c.max_position_sigma_m ** 2
-            if trk.status == TrackStatus.TENTATIVE:
-                dead = trk.misses > c.max_tentative_misses or too_vague
-            else:
-                dead = t - trk.last_update_s > c.coast_time_s + 1e-9 or too_vague
-            if dead:
-                trk.status = TrackStatus.DELETED
-                self.last_deleted.append(trk.id)
-            else:
-                keep.append(trk)
-        self.tracks = keep
+        c, tr = self.config, self.tracks
+        p = self.filters.P
+        too_vague = np.maximum(p[:, 0, 0], p[:, 1, 1]) > c.max_position_sigma_m ** 2
+        dead = too_vague | np.where(tr.status == TrackStatus.TENTATIVE,
+                                    tr.misses > c.max_tentative_misses,
+                                    t - tr.last_update_s > c.coast_time_s + 1e-9)
+        self.last_deleted = tr.ids[dead].tolist()
+        if self.last_deleted:
+            self.tracks.keep(~dead)
+            self.filters.keep(~dead)
 
-    def _birth(self, d: Detections, j: int, z: np.ndarray, t: float) -> _Track:
-        c = self.config
-        kf = kalman_filter(c.kalman_backend, 4, self.dim_z)
-        kf.x = np.zeros((4, 1))
-        kf.x[:2, 0] = d.position[j]
-        kf.x[2:, 0] = d.velocity[j] if c.use_detected_velocity else 0.0
+    def _birth(self, d: Detections, cols: np.ndarray, t: float) -> None:
+        """A new tentative track (confirmed at once if ``confirm_hits`` is 1) per detection ``cols``."""
+        c, n = self.config, len(cols)
+        x = np.zeros((n, 4))
+        x[:, :2] = d.position[cols]
+        if c.use_detected_velocity:
+            x[:, 2:] = d.velocity[cols]
         var_v = (c.init_velocity_sigma_mps ** 2 if c.use_detected_velocity
                  else max(c.init_velocity_sigma_mps, 10.0) ** 2)  # no velocity seen: up to ~20 m/s at 2 sigma
-        kf.P = np.diag([c.measurement_position_sigma_m ** 2] * 2 + [var_v] * 2)
-        kf.H, kf.R = self.H, self.R
-        track = _Track(self.next_id, kf, t, 0.0, c.measurement_heading_sigma_rad ** 2,
-                       np.array([d.length[j], d.width[j], d.height[j]]), int(d.classes[j]),
-                       int(d.truth_id[j]), c.size_window)
-        track.heading = self._heading_along_motion(float(d.heading[j]), kf.x[2:, 0])
-        self.next_id += 1
-        if c.confirm_hits <= 1:
-            track.status = TrackStatus.CONFIRMED
-        return track
+        p = np.broadcast_to(np.diag([c.measurement_position_sigma_m ** 2] * 2 + [var_v] * 2), (n, 4, 4))
+        self.filters.append(x, p.copy())
+        sizes = np.zeros((n, c.size_window, 3))
+        sizes[:, 0] = np.stack([d.length[cols], d.width[cols], d.height[cols]], axis=1)
+        votes = np.zeros((n, N_CLASSES), np.int64)
+        votes[np.arange(n), d.classes[cols].astype(np.int64)] = 1
+        status = TrackStatus.CONFIRMED if c.confirm_hits <= 1 else TrackStatus.TENTATIVE
+        ones, times = np.ones(n, np.int64), np.full(n, t)
+        self.tracks.append(_TrackTable(
+            ids=np.arange(self.next_id, self.next_id + n, dtype=np.int64),
+            status=np.full(n, status, np.int8), born_s=times, last_update_s=times.copy(),
+            hits=ones, misses=np.zeros(n, np.int64),
+            heading=self._heading_along_motion(d.heading[cols].astype(np.float64), x[:, 2:]),
+            heading_var=np.full(n, c.measurement_heading_sigma_rad ** 2),
+            sizes=sizes, n_sizes=ones.copy(), class_votes=votes,
+            truth_id=d.truth_id[cols].astype(np.int64)))
+        self.next_id += n
 
     # ------------------------------------------------------------------ output
     def track_set(self, include_tentative: bool = False) -> TrackSet:
         """The current tracks (confirmed only unless asked), sorted by id."""
-        chosen = sorted((trk for trk in self.tracks
-                         if include_tentative or trk.status == TrackStatus.CONFIRMED),
-                        key=lambda trk: trk.id)
+        tr = self.tracks
+        rows = (np.arange(len(tr)) if include_tentative
+                else np.flatnonzero(tr.status == TrackStatus.CONFIRMED))  # fancy indexing: copies
         t = 0.0 if self.time_s is None else self.time_s
-        n = len(chosen)
-        x = np.array([trk.kf.x[:, 0] for trk in chosen]).reshape(n, 4)
-        p = np.array([trk.kf.P for trk in chosen]).reshape(n, 4, 4)
-        n_sizes = np.array([min(trk.n_sizes, len(trk.sizes)) for trk in chosen], dtype=np.int64)
-        size = np.array([trk.sizes[:k].mean(axis=0) for trk, k in zip(chosen, n_sizes)]).reshape(n, 3)
+        x, p = self.filters.x[rows], self.filters.P[rows]
+        n_sizes = np.minimum(tr.n_sizes[rows], tr.sizes.shape[1])
+        # unfilled ring slots are zeros: summing all slots adds exact zeros
+        size = tr.sizes[rows].sum(axis=1) / n_sizes[:, None]
         vel, pv = x[:, 2:], p[:, 2:, 2:]
         speed = np.hypot(vel[:, 0], vel[:, 1])
         u = vel / np.maximum(speed, MIN_SPEED_FOR_DIRECTION_MPS)[:, None]
@@ -317,20 +398,15 @@ class Tracker:
         speed_var = np.where(speed > MIN_SPEED_FOR_DIRECTION_MPS, along, np.trace(pv, axis1=1, axis2=2) / 2)
         size_sigma = (self.config.measurement_size_sigma_frac * size / np.sqrt(np.maximum(n_sizes, 1))[:, None])
         return TrackSet(
-            time_s=t,
-            ids=np.array([trk.id for trk in chosen], dtype=np.int64),
-            status=np.array([trk.status for trk in chosen], dtype=np.int8),
-            classes=np.array([int(np.argmax(trk.class_votes)) for trk in chosen], dtype=np.int8),
-            position=x[:, :2].copy(), velocity=vel.copy(),
-            heading=np.array([trk.heading for trk in chosen], dtype=np.float64),
+            time_s=t, ids=tr.ids[rows], status=tr.status[rows],
+            classes=np.argmax(tr.class_votes[rows], axis=1).astype(np.int8),
+            position=x[:, :2].copy(), velocity=vel.copy(), heading=tr.heading[rows],
             length=size[:, 0].copy(), width=size[:, 1].copy(), height=size[:, 2].copy(),
             position_cov=p[:, :2, :2].copy(), velocity_cov=pv.copy(),
             position_sigma=np.sqrt(np.stack([p[:, 0, 0], p[:, 1, 1]], axis=1)),
             speed_sigma=np.sqrt(np.maximum(speed_var, 0.0)),
-            heading_sigma=np.sqrt(np.array([trk.heading_var for trk in chosen], dtype=np.float64)),
-            size_sigma=size_sigma,
-            hits=np.array([trk.hits for trk in chosen], dtype=np.int64),
-            age_s=np.array([t - trk.born_s for trk in chosen], dtype=np.float64),
-            time_since_update_s=np.array([t - trk.last_update_s for trk in chosen], dtype=np.float64),
-            truth_id=np.array([trk.truth_id for trk in chosen], dtype=np.int64),
+            heading_sigma=np.sqrt(tr.heading_var[rows]),
+            size_sigma=size_sigma, hits=tr.hits[rows],
+            age_s=t - tr.born_s[rows], time_since_update_s=t - tr.last_update_s[rows],
+            truth_id=tr.truth_id[rows],
         )

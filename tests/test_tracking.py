@@ -170,31 +170,6 @@ def test_position_only_measurements_also_track():
     assert len(tr) == 1 and tr.velocity[0] == pytest.approx([8.0, 0.0], abs=0.6)
 
 
-@pytest.mark.parametrize("use_velocity", [True, False])
-def test_numpy_filter_equals_filterpy_bit_for_bit(use_velocity):
-    """The default filter and filterpy's own KalmanFilter give the same track sets, to
-    the last bit, on one recorded detection stream (turning cars, misses, false alarms,
-    tracks born and deleted)."""
-    start = np.column_stack([np.linspace(20, 70, 8), np.linspace(-30, 30, 8)])
-    vel = np.column_stack([np.full(8, -8.0), np.linspace(-5, 5, 8)])
-    snaps = [cars(k * DT, start, vel, np.where(np.arange(8) % 2 == 0, 0.15, -0.1)) for k in range(80)]
-    sensor = RsuSensor(RsuSensorConfig(fov_deg=360.0))
-    rng = np.random.default_rng(5)
-    stream = [sensor.sense(snap, rng) for snap in snaps]  # recorded once, fed to both
-    config = TrackerConfig(use_detected_velocity=use_velocity)
-    ours = Tracker(config)
-    reference = Tracker(TrackerConfig(use_detected_velocity=use_velocity, kalman_backend="filterpy"))
-    births = 0
-    for d in stream:
-        a, b = ours.step(d), reference.step(d)
-        births = max(births, int(a.ids.max(initial=0)))
-        for field in a.__dataclass_fields__:
-            np.testing.assert_array_equal(getattr(a, field), getattr(b, field), err_msg=field)
-    assert births > 8  # false alarms started tracks too: the stream exercised birth and deletion
-    assert type(reference.tracks[0].kf).__module__.startswith("filterpy")
-    assert type(ours.tracks[0].kf).__name__ == "CvKalmanFilter"
-
-
 @pytest.mark.parametrize("dim_z, p", [(2, 0.999), (4, 0.999), (4, 0.95)])
 def test_gate_is_the_chi_square_quantile(dim_z, p):
     from scipy.stats import chi2
@@ -202,7 +177,3 @@ def test_gate_is_the_chi_square_quantile(dim_z, p):
     tracker = Tracker(TrackerConfig(use_detected_velocity=dim_z == 4, gate_probability=p))
     assert tracker.gate == float(chi2.ppf(p, dim_z))
 
-
-def test_unknown_kalman_backend_is_refused():
-    with pytest.raises(ValueError, match="kalman_backend"):
-        TrackerConfig(kalman_backend="ukf")

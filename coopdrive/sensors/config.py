@@ -28,7 +28,9 @@ from dataclasses import dataclass, replace
 from coopdrive.config import check
 
 N_CLASSES = 5  # len(coopdrive.sim.truth.ObjectClass): vehicle, pedestrian, cyclist, animal, unknown
-KALMAN_BACKENDS = ("numpy", "filterpy")  # TrackerConfig.kalman_backend: ours, or filterpy's class (the reference)
+# TrackerConfig.kalman_backend: all tracks' filters as stacked arrays, or one filterpy
+# KalmanFilter per track (the reference the batched filter is tested against)
+KALMAN_BACKENDS = ("batched", "filterpy")
 
 
 def _nonneg(name: str, value: float) -> None:
@@ -146,7 +148,7 @@ class TrackerConfig:
     use_detected_velocity: bool = True  # update with the detector's velocity as well as position
     process_accel_sigma_mps2: float = 3.0  # white-noise acceleration of the CV model, 1 sigma [m/s^2]
     init_velocity_sigma_mps: float = 3.0  # velocity uncertainty of a new track, 1 sigma [m/s]
-    kalman_backend: str = "numpy"  # "numpy" (coopdrive.tracking.CvKalmanFilter) or "filterpy" (the reference)
+    kalman_backend: str = "batched"  # "batched" (coopdrive.tracking.BatchedCvFilter) or "filterpy" (the reference)
 
     # --- association and track management
     gate_probability: float = 0.999  # chi-square gate: a true match falls inside with this probability
@@ -180,7 +182,8 @@ class TrackerConfig:
         check(0.0 < self.heading_gain <= 1.0, "heading_gain", self.heading_gain, "in (0, 1]")
         check(self.size_window >= 1, "size_window", self.size_window, ">= 1")
         check(self.kalman_backend in KALMAN_BACKENDS, "kalman_backend", self.kalman_backend,
-              f"one of {list(KALMAN_BACKENDS)}")
+              f"one of {list(KALMAN_BACKENDS)}" + ("; the per-track 'numpy' filter was replaced by"
+                                                  " 'batched'" if self.kalman_backend == "numpy" else ""))
 
 
 @dataclass(frozen=True)
