@@ -1,9 +1,10 @@
 """Per-step cost of the sensors and the tracker on an intersection of ~20 road users.
 
 Measures, on one constructed scene that moves for N frames: the RSU sensor's ``sense``,
-the tracker's ``step``, the front camera's ``render`` and a GNSS fix; then, in the same
-run, highway-env's own ``intersection-v0`` step (15 Hz simulation, 2 Hz policy) as the
-baseline. Prints the sensing cost of one 0.5 s policy step (RSU scans at its scan rate,
+the tracker's ``step`` (also per Kalman backend: the batched default and filterpy's
+per-track reference, taking turns on one recorded detection stream), the front camera's
+``render`` and a GNSS fix; then, in the same run, highway-env's own ``intersection-v0``
+step (15 Hz simulation, 2 Hz policy) as the baseline. Prints the sensing cost of one 0.5 s policy step (RSU scans at its scan rate,
 one camera frame per ego) as a fraction of that baseline step.
 
     python benchmarks/sensors.py            # 300 frames, 100 baseline steps
@@ -20,7 +21,7 @@ import time
 import numpy as np
 
 from coopdrive.sensors.camera import FrontCamera
-from coopdrive.sensors.config import CameraConfig, GnssConfig, RsuSensorConfig, TrackerConfig
+from coopdrive.sensors.config import KALMAN_BACKENDS, CameraConfig, GnssConfig, RsuSensorConfig, TrackerConfig
 from coopdrive.sensors.gnss import Gnss
 from coopdrive.sensors.rsu import RsuSensor
 from coopdrive.sim.truth import GroundMap, ObjectClass, Occluder, Snapshot
@@ -84,6 +85,20 @@ def _median_ms(fn, args_list) -> float:
     return 1e3 * float(np.median(times))
 
 
+def tracker_step_ms(dets, backends: tuple[str, ...], repeats: int = 3) -> dict[str, float]:
+    """Median ``Tracker.step`` time [ms] per backend on one recorded stream; the backends
+    take turns, a fresh tracker per turn, so that load on the machine hits them alike."""
+    times: dict[str, list[float]] = {b: [] for b in backends}
+    for _ in range(repeats):
+        for backend in backends:
+            tracker = Tracker(TrackerConfig(kalman_backend=backend))
+            for d in dets:
+                t0 = time.perf_counter()
+                tracker.step(d)
+                times[backend].append(time.perf_counter() - t0)
+    return {b: 1e3 * float(np.median(t)) for b, t in times.items()}
+
+
 def highway_env_step_ms(steps: int) -> float | None:
     """Median step time of highway-env's intersection-v0 at 15/2 Hz, or None if missing."""
     try:
@@ -130,6 +145,9 @@ def main() -> None:
         "gnss_fix_ms": _median_ms(lambda s: gnss.measure_snapshot(s, 0, rng), [(s,) for s in snaps]),
         "confirmed_tracks_at_end": len(tracker.track_set()),
     }
+    by_backend = tracker_step_ms(dets, KALMAN_BACKENDS)
+    result.update({f"tracker_{b}_step_ms": ms for b, ms in by_backend.items()})
+    result["tracker_filterpy_over_batched"] = by_backend["filterpy"] / by_backend["batched"]
     scans = rsu_cfg.scan_rate_hz * POLICY_PERIOD_S
     per_step = scans * (result["rsu_sense_ms"] + result["tracker_step_ms"]) + result["camera_render_ms"] + result["gnss_fix_ms"]
     result["sensing_per_policy_step_ms"] = per_step
