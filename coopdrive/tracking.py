@@ -26,8 +26,9 @@ whatever the number of tracks. All tracks share the tracker's clock, so one ``dt
 filterpy's ``KalmanFilter`` predict and Joseph-form update equations to the stacks (and
 reuses the gate's ``S^-1`` for the update); ``TrackerConfig.kalman_backend = "filterpy"``
 keeps one filterpy ``KalmanFilter`` per track instead, as the reference: the two give
-the same track sets to 1e-9 (tested). Importing filterpy costs about a second (it
-imports ``scipy.stats``), so the default leaves it out.
+the same track sets to 1e-9 (tested; bit for bit where numpy's stacked ``matmul`` runs
+the BLAS kernels of ``np.dot``, as on our machines). Importing filterpy costs about a
+second (it imports ``scipy.stats``), so the default leaves it out.
 """
 
 from __future__ import annotations
@@ -205,9 +206,12 @@ class _TrackTable:
 
     @classmethod
     def empty(cls, window: int) -> _TrackTable:
-        i, f = np.zeros(0, np.int64), np.zeros(0)
-        return cls(i, np.zeros(0, np.int8), f, f, i, i, f, f, np.zeros((0, window, 3)), i,
-                   np.zeros((0, N_CLASSES), np.int64), i)
+        def rows(*shape, dtype=np.float64):  # a fresh (0, *shape) array per field: none aliased
+            return np.zeros((0, *shape), dtype)
+
+        i = np.int64
+        return cls(rows(dtype=i), rows(dtype=np.int8), rows(), rows(), rows(dtype=i), rows(dtype=i),
+                   rows(), rows(), rows(window, 3), rows(dtype=i), rows(N_CLASSES, dtype=i), rows(dtype=i))
 
     def __len__(self) -> int:
         return self.ids.shape[0]
