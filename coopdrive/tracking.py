@@ -269,6 +269,12 @@ class Tracker:
     # ------------------------------------------------------------------ one scan
     def step(self, detections: Detections) -> TrackSet:
         """Advance to ``detections.time_s``, absorb the scan, return the confirmed tracks."""
+        self.update(detections)
+        return self.track_set()
+
+    def update(self, detections: Detections) -> None:
+        """Advance to ``detections.time_s`` and absorb the scan (:meth:`step` without
+        building the track set: an RSU scanning at 10 Hz reads it once per 0.5 s)."""
         t = float(detections.time_s)
         if self.time_s is not None and t < self.time_s - 1e-9:
             raise ValueError(f"scan time {t} s is before the tracker's time {self.time_s} s")
@@ -290,7 +296,6 @@ class Tracker:
         unmatched[cols] = False
         if unmatched.any():
             self._birth(detections, np.flatnonzero(unmatched), t)
-        return self.track_set()
 
     def _measurements(self, d: Detections) -> np.ndarray:
         if self.config.use_detected_velocity:

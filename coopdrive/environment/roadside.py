@@ -39,7 +39,8 @@ class Roadside:
         self.sensor = RsuSensor(sensor, occluders)
         self.tracker = Tracker(tracker)
         self.writer = SdsmWriter(sdsm, origin, (*sensor.position_m, sensor.mount_height_m), rsu_source_id(index))
-        self.tracks: TrackSet | None = None
+        self._tracks: TrackSet | None = None  # confirmed tracks in range; None = build on the next read
+        self.scanned = False
         self.slots = np.full(MAX_TRACKS, -1, dtype=np.int64)  # track id in each slot, -1 empty
         self.last_sent: dict[int, float] = {}  # track id -> time [s] it was last in an SDSM
         self.ego_bsm: dict[str, tuple[float, Bsm, np.ndarray]] = {}  # ego -> (arrival [s], BSM, world xy)
@@ -47,7 +48,7 @@ class Roadside:
     def reset(self, occluders: tuple[Occluder, ...]) -> None:
         self.sensor = RsuSensor(self.config, occluders)
         self.tracker.reset()
-        self.tracks = None
+        self._tracks, self.scanned = None, False
         self.slots[:] = -1
         self.last_sent.clear()
         self.ego_bsm.clear()
@@ -56,16 +57,20 @@ class Roadside:
     # ------------------------------------------------------------------ perception
     def scan(self, snap: Snapshot, rng: np.random.Generator) -> None:
         """One detector scan and tracker update at the snapshot's time."""
-        t = self.tracker.step(self.sensor.sense(snap, rng))
-        # The tracker coasts a track that left coverage; an RSU does not report what it
-        # can no longer see. Filtered once here: every reader this step shares it.
-        if len(t):
-            t = _select(t, np.flatnonzero(np.hypot(*(t.position - self.position).T) <= self.config.range_m))
-        self.tracks = t
+        self.tracker.update(self.sensor.sense(snap, rng))
+        self._tracks, self.scanned = None, True
 
     def confirmed(self) -> TrackSet | None:
-        """Confirmed tracks still inside the sensor's range, as of the last scan."""
-        return self.tracks
+        """Confirmed tracks still inside the sensor's range, as of the last scan (None
+        before the first); built on the first read after a scan."""
+        if self._tracks is None and self.scanned:
+            t = self.tracker.track_set()
+            # The tracker coasts a track that left coverage; an RSU does not report what it
+            # can no longer see. Filtered once here: every reader this step shares it.
+            if len(t):
+                t = _select(t, np.flatnonzero(np.hypot(*(t.position - self.position).T) <= self.config.range_m))
+            self._tracks = t
+        return self._tracks
 
     def _assign_slots(self, tracks: TrackSet) -> np.ndarray:
         """(T,) slot of each track: existing tracks keep theirs, new ones take free slots
