@@ -100,55 +100,62 @@ def object_tokens(messages: Iterable[Sdsm], ego: Pose, origin: GeoOrigin, now_s:
     ``origin`` is the scenario's geo origin (the world frame's); ``epoch`` the wall-clock
     time of simulation time 0 (``coopdrive.v2x.writer.sim_epoch(sdsm_config)``).
     """
-    rows: dict[tuple[bytes, int], tuple[float, np.ndarray]] = {}
-    ego_xy = (ego.x_m, ego.y_m)
-    for msg in messages:
-        if not msg.objects:
-            continue
-        h = msg.header
-        ref = GeoOrigin(h.ref_lat_deg, h.ref_lon_deg, origin.alt_m if h.ref_alt_m is None else h.ref_alt_m)
-        objs = msg.objects
-        east = np.array([o.east_m for o in objs])
-        north = np.array([o.north_m for o in objs])
-        up = np.array([0.0 if o.up_m is None else o.up_m for o in objs])
-        wx, wy, wz = (np.atleast_1d(a) for a in ref.enu_to_enu(origin, east, north, up))
-        stamp = message_time_s(msg, epoch)
-        measured = np.array([now_s if stamp is None else stamp + o.time_offset_s for o in objs])  # (K,) [s]
-        age = now_s - measured  # (K,) [s]
-        velocity = np.array([o.velocity_en for o in objs], dtype=np.float64).reshape(-1, 2)  # (K, 2) east, north
-        world = np.stack([wx, wy], axis=-1)  # (K, 2)
-        if config.extrapolate:
-            world = world + velocity * age[:, None]
-        local = world_to_frame(world, ego_xy, ego.heading_rad)  # (K, 2) x forward, y left
-        local_v = rotate(velocity, -ego.heading_rad)  # (K, 2) ground velocity in the ego frame
-        for i, o in enumerate(objs):
-            if age[i] > config.max_age_s:
-                continue
-            x, y = float(local[i, 0]), float(local[i, 1])
-            if math.hypot(x, y) > config.max_range_m:
-                continue
-            key = (h.source_id, o.object_id)
-            if key in rows and rows[key][0] >= measured[i]:
-                continue
-            length, width, height = CLASS_DEFAULT_SIZE[o.object_class]
-            length = o.length_m if o.length_m else length
-            width = o.width_m if o.width_m else width
-            height = o.height_m if o.height_m else height
-            rel = 0.0 if o.heading_rad is None else o.heading_rad - ego.heading_rad
-            token = np.zeros(TOKEN_DIM, dtype=np.float64)
-            token[:TokenFeature.IS_VEHICLE] = (x, y, float(wz[i]) - ego.z_m, length, width, height, math.sin(rel),
-                                               math.cos(rel), local_v[i, 0], local_v[i, 1])
-            if o.object_class in _ONE_HOT:
-                token[_ONE_HOT[o.object_class]] = 1.0
-            rows[key] = (float(measured[i]), token)
-    ordered = sorted(rows.items(), key=lambda kv: (math.hypot(kv[1][1][TokenFeature.X], kv[1][1][TokenFeature.Y]), kv[0]))
-    ordered = ordered[: config.max_tokens]
+    parts = [_message_rows(msg, ego, origin, now_s, config, epoch) for msg in messages if msg.objects]
+    keys = [k for p in parts for k in p[0]]
+    measured = np.concatenate([p[1] for p in parts]) if parts else np.zeros(0)
+    table = np.concatenate([p[2] for p in parts]) if parts else np.zeros((0, TOKEN_DIM))
+    newest: dict[tuple[bytes, int], int] = {}  # key -> row of its newest measurement (the first of equals)
+    for j, key in enumerate(keys):
+        if key not in newest or measured[j] > measured[newest[key]]:
+            newest[key] = j
+    order = sorted(newest.items(), key=lambda kv: (math.hypot(table[kv[1], TokenFeature.X],
+                                                              table[kv[1], TokenFeature.Y]), kv[0]))
+    order = order[: config.max_tokens]
     tokens = np.zeros((config.max_tokens, TOKEN_DIM), dtype=np.float32)  # (M, 13)
     mask = np.zeros(config.max_tokens, dtype=bool)  # (M,)
-    for j, (_, (_, token)) in enumerate(ordered):
-        tokens[j] = token
-        mask[j] = True
-    return ObjectTokens(tokens, mask, tuple(k for k, _ in ordered))
+    tokens[: len(order)] = table[[j for _, j in order]]
+    mask[: len(order)] = True
+    return ObjectTokens(tokens, mask, tuple(k for k, _ in order))
+
+
+def _message_rows(msg: Sdsm, ego: Pose, origin: GeoOrigin, now_s: float, config: TokenConfig,
+                  epoch: datetime) -> tuple[list[tuple[bytes, int]], np.ndarray, np.ndarray]:
+    """One message's objects within age and range: their keys, measurement times (K,) [s]
+    and float64 tokens (K, 13), in message order."""
+    h = msg.header
+    ref = GeoOrigin(h.ref_lat_deg, h.ref_lon_deg, origin.alt_m if h.ref_alt_m is None else h.ref_alt_m)
+    objs = msg.objects
+    east = np.array([o.east_m for o in objs])
+    north = np.array([o.north_m for o in objs])
+    up = np.array([0.0 if o.up_m is None else o.up_m for o in objs])
+    wx, wy, wz = (np.atleast_1d(a) for a in ref.enu_to_enu(origin, east, north, up))
+    stamp = message_time_s(msg, epoch)
+    measured = np.array([now_s if stamp is None else stamp + o.time_offset_s for o in objs])  # (K,) [s]
+    age = now_s - measured  # (K,) [s]
+    velocity = np.array([o.velocity_en for o in objs], dtype=np.float64).reshape(-1, 2)  # (K, 2) east, north
+    world = np.stack([wx, wy], axis=-1)  # (K, 2)
+    if config.extrapolate:
+        world = world + velocity * age[:, None]
+    local = world_to_frame(world, (ego.x_m, ego.y_m), ego.heading_rad)  # (K, 2) x forward, y left
+    local_v = rotate(velocity, -ego.heading_rad)  # (K, 2) ground velocity in the ego frame
+    keep = [i for i in range(len(objs)) if age[i] <= config.max_age_s
+            and math.hypot(float(local[i, 0]), float(local[i, 1])) <= config.max_range_m]
+    table = np.zeros((len(keep), TOKEN_DIM), dtype=np.float64)
+    if keep:
+        kept = [objs[i] for i in keep]
+        sizes = np.array([[o.length_m or d[0], o.width_m or d[1], o.height_m or d[2]]
+                          for o, d in ((o, CLASS_DEFAULT_SIZE[o.object_class]) for o in kept)])
+        rel = [0.0 if o.heading_rad is None else o.heading_rad - ego.heading_rad for o in kept]
+        table[:, TokenFeature.X:TokenFeature.Z] = local[keep]
+        table[:, TokenFeature.Z] = wz[keep] - ego.z_m
+        table[:, TokenFeature.LENGTH:TokenFeature.SIN_HEADING] = sizes
+        table[:, TokenFeature.SIN_HEADING] = [math.sin(r) for r in rel]
+        table[:, TokenFeature.COS_HEADING] = [math.cos(r) for r in rel]
+        table[:, TokenFeature.VX:TokenFeature.IS_VEHICLE] = local_v[keep]
+        for row, o in enumerate(kept):
+            if o.object_class in _ONE_HOT:
+                table[row, _ONE_HOT[o.object_class]] = 1.0
+    return [(h.source_id, objs[i].object_id) for i in keep], measured[keep], table
 
 
 def self_echo_rows(tokens: np.ndarray, length_m: float, width_m: float, margin_m: float) -> np.ndarray:
