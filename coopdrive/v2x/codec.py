@@ -30,6 +30,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from coopdrive.v2x.errors import V2XDecodeError, V2XError, V2XValueError
+from coopdrive.v2x.fastcheck import fast_bits
 from coopdrive.v2x.schema import parsed_modules, schema
 
 if TYPE_CHECKING:
@@ -101,10 +102,25 @@ def jer() -> asn1tools.compiler.Specification:
 def validate(kind: str, value: Any) -> int:
     """Check ``value`` as message ``kind``; return its UPER payload size in bits."""
     k = kind_of(kind)
-    bits = schema().check(k.type_name, value)  # types and members first: the constraints check assumes them
-    check_constraints(k.type_name, value)
+    bits = check_value(k.type_name, value)
     if bits is None:  # extension additions present: measure by encoding
         bits = 8 * len(uper().encode(k.type_name, value))
+    return bits
+
+
+def check_value(type_name: str, value: Any) -> int | None:
+    """Both checks of ``value`` as ``type_name`` (types and members, then ranges and
+    sizes); its UPER bits, None where extension additions make them no plain sum.
+
+    The compiled fast path (:mod:`coopdrive.v2x.fastcheck`) accepts plainly valid
+    values; anything else goes to the reference checkers, which raise the
+    :class:`V2XValueError` naming the first bad field.
+    """
+    bits = fast_bits(type_name, value)
+    if bits is not None:
+        return bits
+    bits = schema().check(type_name, value)  # types and members first: the constraints check assumes them
+    check_constraints(type_name, value)
     return bits
 
 
@@ -176,9 +192,13 @@ def payload_bytes_of(bits: int) -> int:
 def encode_payload(kind: str, value: Any) -> bytes:
     """The UPER encoding of message ``kind`` (no frame), after validation."""
     k = kind_of(kind)
-    validate(kind, value)
+    # A value the fast path accepts has exact Python types, so asn1tools' own type
+    # check (a third walk of the value) cannot fail on it and is skipped.
+    plain = fast_bits(k.type_name, value) is not None
+    if not plain:
+        validate(kind, value)
     try:
-        return uper().encode(k.type_name, value)
+        return uper().encode(k.type_name, value, check_types=not plain)
     except _asn1_error() as e:
         raise V2XValueError(f"{k.title}: cannot encode: {e}") from None
 
@@ -190,9 +210,18 @@ def encode(kind: str, value: Any) -> bytes:
 
 
 def wrap(kind: str, payload: bytes) -> bytes:
-    """The UPER MessageFrame around an already encoded ``payload``."""
-    frame_bytes(len(payload))  # rejects payloads that need fragmentation
-    return uper().encode("MessageFrame", {"messageId": kind_of(kind).message_id, "value": payload})
+    """The UPER MessageFrame around an already encoded ``payload``.
+
+    Written directly (a test checks it against asn1tools' encoding of MessageFrame for
+    every length form): the extension bit 0 and the 15-bit messageId fill two octets,
+    so the length determinant (X.691 11.9: one octet under 128, else two with the top
+    bits 10) and the payload start octet-aligned.
+    """
+    n = len(payload)
+    frame_bytes(n)  # rejects payloads that need fragmentation
+    msg_id = kind_of(kind).message_id
+    length = bytes([n]) if n < 128 else bytes([0x80 | n >> 8, n & 0xFF])
+    return bytes([msg_id >> 8, msg_id & 0xFF]) + length + bytes(payload)
 
 
 def unwrap(data: bytes, kind: str | None = None) -> tuple[MessageKind, bytes]:
@@ -203,6 +232,9 @@ def unwrap(data: bytes, kind: str | None = None) -> tuple[MessageKind, bytes]:
         raise V2XDecodeError(f"MessageFrame: {len(data)} bytes is longer than any frame (at most {MAX_FRAME_BYTES})")
     if len(data) < 3:
         raise V2XDecodeError(f"MessageFrame: {len(data)} bytes is too short (a frame has at least 3)")
+    plain = _plain_frame(data)
+    if plain is not None and (kind is None or plain[0].name == kind_of(kind).name):
+        return plain
     try:
         frame = uper().decode("MessageFrame", bytes(data))
     except _decode_failures() as e:
@@ -227,6 +259,25 @@ def unwrap(data: bytes, kind: str | None = None) -> tuple[MessageKind, bytes]:
             f"messageId={msg_id} carries a {found.title}, expected a {want.title} ({want.message_id})"
         )
     return found, payload
+
+
+def _plain_frame(data: bytes | bytearray) -> tuple[MessageKind, bytes] | None:
+    """(kind, payload) of a well-formed frame of a known message, read directly (the
+    layout of :func:`wrap`); None for anything else, which :func:`unwrap` then decodes
+    with asn1tools to explain what is wrong."""
+    head, length = data[0], data[2]
+    if head & 0x80:  # the extension bit
+        return None
+    if length < 0x80:
+        start, n = 3, length
+    elif length < 0xC0 and len(data) > 3:
+        start, n = 4, (length & 0x3F) << 8 | data[3]
+    else:  # fragmented
+        return None
+    found = _BY_ID.get(head << 8 | data[1])
+    if found is None or frame_bytes(n) != len(data) or start + n != len(data):
+        return None
+    return found, bytes(data[start:])
 
 
 def decode_payload(kind: str, payload: bytes) -> dict[str, Any]:
@@ -258,9 +309,7 @@ def decode(data: bytes, kind: str | None = None) -> tuple[str, dict[str, Any]]:
 
 def _check_decoded(k: MessageKind, value: Any) -> int | None:
     try:
-        bits = schema().check(k.type_name, value)
-        check_constraints(k.type_name, value)
-        return bits
+        return check_value(k.type_name, value)
     except V2XValueError as e:
         raise V2XDecodeError(f"{k.title}: decoded value is invalid: {e}", e.path) from None
 
@@ -320,8 +369,7 @@ def from_json(text: str | bytes, kind: str | None = None) -> tuple[str, dict[str
     except _decode_failures() as e:
         raise V2XDecodeError(f"{found.title}: JSON does not match {found.type_name} ({_reason(e)})") from None
     try:
-        schema().check(found.type_name, value)
-        check_constraints(found.type_name, value)
+        check_value(found.type_name, value)
     except V2XValueError as e:
         raise V2XDecodeError(f"{found.title}: {e}", e.path) from None
     return found.name, value

@@ -19,6 +19,8 @@ headings are 0.0125 deg units clockwise from north. :func:`heading_to_j2735` and
 
 from __future__ import annotations
 
+import bisect
+import functools
 import math
 from dataclasses import dataclass
 
@@ -196,30 +198,42 @@ class ConfidenceScale:
     bounds: tuple[float, ...]  # [SI unit] bound of indices 1..n
     unit: str
 
-    @property
+    # The lookups below are computed once per scale (cached_property writes the
+    # instance's __dict__ directly, which a frozen dataclass allows): these run for
+    # every confidence of every object sent and received.
+    @functools.cached_property
     def names(self) -> tuple[str, ...]:
         return enum_names(self.type_name)
 
+    @functools.cached_property
+    def _ascending(self) -> tuple[list[float], list[int]]:
+        """The bounds in ascending order and their indices (the first index among equal bounds)."""
+        pairs = sorted((bound, i) for i, bound in enumerate(self.bounds, start=1))
+        return [b for b, _ in pairs], [i for _, i in pairs]
+
+    @functools.cached_property
+    def _bound_of(self) -> dict[str, float | None]:
+        return {name: (None if i == 0 else self.bounds[i - 1]) for i, name in enumerate(self.names)}
+
     def from_sigma(self, sigma: float | None, field: str = "") -> str:
-        """The enumeration name for a 1-sigma value (None -> unavailable)."""
+        """The enumeration name for a 1-sigma value (None -> unavailable): the smallest
+        bound that is not below ``sigma``."""
         if sigma is None:
             return self.names[0]
         sigma = _finite(sigma, field or self.type_name)
         if sigma < 0:
             raise V2XValueError(f"{field or self.type_name}={sigma:g} {self.unit} is negative", field)
-        best = 0
-        for i, bound in enumerate(self.bounds, start=1):
-            if bound >= sigma and (best == 0 or bound < self.bounds[best - 1]):
-                best = i
-        return self.names[best]
+        bounds, index = self._ascending
+        k = bisect.bisect_left(bounds, sigma)
+        return self.names[index[k] if k < len(bounds) else 0]
 
     def to_sigma(self, name: str, field: str = "") -> float | None:
         """The bound of enumeration ``name`` (None for unavailable)."""
-        names = self.names
-        if name not in names:
-            raise V2XValueError(f"{field or self.type_name}={name!r} is not one of {', '.join(names)}", field)
-        i = names.index(name)
-        return None if i == 0 else self.bounds[i - 1]
+        try:
+            return self._bound_of[name]
+        except (KeyError, TypeError):  # TypeError: an unhashable value
+            raise V2XValueError(f"{field or self.type_name}={name!r} is not one of {', '.join(self.names)}",
+                                field) from None
 
 
 _DISTANCE_BOUNDS = (500, 200, 100, 50, 20, 10, 5, 2, 1, 0.5, 0.2, 0.1, 0.05, 0.02, 0.01)

@@ -12,6 +12,7 @@ import numpy as np
 from coopdrive.v2x import codec, units as U
 from coopdrive.v2x.config import SdsmConfig
 from coopdrive.v2x.errors import V2XValueError
+from coopdrive.v2x.fastcheck import fast_bits
 from coopdrive.v2x.geodesy import GeoOrigin
 from coopdrive.v2x.messages import DetectedObject, ObjectClass, SdsmHeader
 from coopdrive.v2x.schema import schema
@@ -89,26 +90,45 @@ class SdsmWriter:
         vel = np.asarray(velocity, dtype=np.float64).reshape(len(ids), 2)  # (N, 2)
         speed = np.hypot(vel[:, 0], vel[:, 1])
 
-        def at(v, i):
-            return None if v is None else float(np.broadcast_to(np.asarray(v, dtype=np.float64), (len(ids),))[i])
+        n = len(ids)
 
-        out = []
-        for i in range(len(ids)):
-            measured = now_s if measured_s is None else at(measured_s, i)
-            out.append(DetectedObject(
-                object_id=int(ids[i]), object_class=ObjectClass(int(classes[i])),
-                east_m=float(east[i]), north_m=float(north[i]), up_m=float(up[i]),
-                speed_mps=float(speed[i]), heading_rad=float(heading[i]),
-                length_m=float(length[i]), width_m=float(width[i]), height_m=float(height[i]),
-                time_offset_s=measured - now_s, class_confidence=at(class_confidence, i),
-                pos_sigma_m=at(pos_sigma_m, i), speed_sigma_mps=at(speed_sigma_mps, i),
-                heading_sigma_rad=at(heading_sigma_rad, i),
-            ))
-        return out
+        def floats(v):
+            """(N,) Python floats of a scalar or array (None stays None for every row);
+            ``tolist`` gives the same values as ``float()`` of each element, at once."""
+            if v is None:
+                return [None] * n
+            return np.broadcast_to(np.asarray(v, dtype=np.float64), (n,)).tolist()
+
+        def ints(v):
+            return [int(x) for x in np.asarray(v).reshape(n).tolist()]
+
+        east, north, up, speed = (floats(a) for a in (east, north, up, speed))
+        heading, length, width, height = (floats(a) for a in (heading, length, width, height))
+        measured = [now_s] * n if measured_s is None else floats(measured_s)
+        conf, pos_sig, speed_sig, heading_sig = (
+            floats(a) for a in (class_confidence, pos_sigma_m, speed_sigma_mps, heading_sigma_rad))
+        return [
+            DetectedObject(
+                object_id=object_id, object_class=ObjectClass(cls),
+                east_m=east[i], north_m=north[i], up_m=up[i], speed_mps=speed[i], heading_rad=heading[i],
+                length_m=length[i], width_m=width[i], height_m=height[i],
+                time_offset_s=measured[i] - now_s, class_confidence=conf[i],
+                pos_sigma_m=pos_sig[i], speed_sigma_mps=speed_sig[i], heading_sigma_rad=heading_sig[i],
+            )
+            for i, (object_id, cls) in enumerate(zip(ints(ids), ints(classes)))
+        ]
 
     def packer(self, now_s: float, objects: Sequence[DetectedObject]) -> "SdsmPacker":
         """A packer for ``objects`` (highest priority first) at time ``now_s``."""
         return SdsmPacker(self, now_s, objects)
+
+
+def _object_bits(value: dict, path: str) -> int | None:
+    """UPER bits of a DetectedObjectData value; the compiled fast path for a plainly valid
+    one, else the schema's walk (which names the bad field). Ranges are checked when
+    the chosen objects are encoded, as for any message."""
+    bits = fast_bits("DetectedObjectData", value)
+    return bits if bits is not None else schema().node("DetectedObjectData").check(value, path)
 
 
 class SdsmPacker:
@@ -124,8 +144,7 @@ class SdsmPacker:
         self.writer = writer
         self.content = writer.config.content
         self.values = [object_to_j2735(o, self.content, f"objects[{i}]") for i, o in enumerate(objects)]
-        node = schema().node("DetectedObjectData")
-        self.bits = [node.check(v, f"objects[{i}]") for i, v in enumerate(self.values)]
+        self.bits = [_object_bits(v, f"objects[{i}]") for i, v in enumerate(self.values)]
         self.header_value = header_to_j2735(writer.header(now_s))
         self.header_bits = 0  # bits of the message without its objects (list length included)
         if self.values:
