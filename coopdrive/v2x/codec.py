@@ -29,6 +29,7 @@ import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
+from coopdrive.v2x import fastuper
 from coopdrive.v2x.errors import V2XDecodeError, V2XError, V2XValueError
 from coopdrive.v2x.fastcheck import fast_bits
 from coopdrive.v2x.schema import parsed_modules, schema
@@ -192,13 +193,12 @@ def payload_bytes_of(bits: int) -> int:
 def encode_payload(kind: str, value: Any) -> bytes:
     """The UPER encoding of message ``kind`` (no frame), after validation."""
     k = kind_of(kind)
-    # A value the fast path accepts has exact Python types, so asn1tools' own type
-    # check (a third walk of the value) cannot fail on it and is skipped.
-    plain = fast_bits(k.type_name, value) is not None
-    if not plain:
-        validate(kind, value)
+    payload = fastuper.encode(k.type_name, value)  # checks as it writes; None: not plainly valid
+    if payload is not None:
+        return payload
+    validate(kind, value)  # explains what is wrong, or passes a value only asn1tools encodes
     try:
-        return uper().encode(k.type_name, value, check_types=not plain)
+        return uper().encode(k.type_name, value)
     except _asn1_error() as e:
         raise V2XValueError(f"{k.title}: cannot encode: {e}") from None
 
@@ -288,6 +288,9 @@ def decode_payload(kind: str, payload: bytes) -> dict[str, Any]:
     if len(payload) > MAX_PAYLOAD_BYTES:
         raise V2XDecodeError(f"{k.title}: a {len(payload)}-byte payload is longer than any frame carries "
                              f"(at most {MAX_PAYLOAD_BYTES})")
+    fast = fastuper.decode(k.type_name, bytes(payload))
+    if fast is not None and payload_bytes_of(fast[1]) == len(payload):
+        return fast[0]  # in plain form and within every constraint: the checks below would pass it
     try:
         value = uper().decode(k.type_name, bytes(payload))
     except _decode_failures() as e:

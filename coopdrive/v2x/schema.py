@@ -240,6 +240,7 @@ class _Octets(_Node):
 
     def __init__(self, kind: str, lo: int | None, hi: int | None, ext: bool) -> None:
         self.kind, self.lo, self.hi, self.ext = kind, lo, hi, ext
+        self.named_bits = False  # a BIT STRING with named bits (set by the schema)
         self.unit_bits = {"OCTET STRING": 8, "BIT STRING": 1, "IA5String": 7}[kind]
 
     def _count(self, value: Any, path: str) -> int:
@@ -402,7 +403,9 @@ class Schema:
             root = [v[0] for v in sorted(values[:cut], key=lambda v: v[1])]
             return _Enumerated(root, [v[0] for v in values[cut + 1:] if v], ext)
         if kind in ("OCTET STRING", "BIT STRING", "IA5String"):
-            return _Octets(kind, *_bounds(desc.get("size")))
+            node = _Octets(kind, *_bounds(desc.get("size")))
+            node.named_bits = bool(desc.get("named-bits"))  # asn1tools strips a named BIT STRING's trailing zeros
+            return node
         if kind == "OBJECT IDENTIFIER":
             return _ObjectIdentifier()
         if kind == "SEQUENCE OF":
