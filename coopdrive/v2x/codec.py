@@ -15,6 +15,11 @@ names); :mod:`coopdrive.v2x.sdsm` and friends convert them to SI objects.
   self-describing: wrong bytes can decode "successfully"), unknown extension values are
   rejected, and a frame must not carry trailing bytes.
 - Every failure is a :class:`~coopdrive.v2x.errors.V2XError`; nothing else escapes.
+- Fast paths, for speed only: a plainly valid value (exact Python types, everything in
+  its root) is checked by :mod:`~coopdrive.v2x.fastcheck` and encoded by
+  :mod:`~coopdrive.v2x.fastuper`, and a frame in plain form is decoded by it; both
+  generate code per type and give up on anything else, which then takes the path
+  above (asn1tools and both checkers), so bytes, values and errors are the same.
 
 A UPER MessageFrame is ``[ext bit, messageId:15][length determinant][payload octets]``:
 2 bytes, then 1 length byte for payloads under 128 bytes (2 under 16384), then the
