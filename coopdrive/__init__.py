@@ -4,6 +4,7 @@
     env = coopdrive.parallel_env("intersection-occluded")   # PettingZoo ParallelEnv
     aec = coopdrive.env("intersection-occluded")            # the same as an AEC env
     gym = coopdrive.gym_env("intersection-occluded", rsu="risk")  # single-ego Gymnasium
+    vec = coopdrive.vector_env("intersection-occluded", num_envs=8, seed=0)  # 8 of those, lock-step
 
 The parts, in data-flow order (see README.md): ``coopdrive.sim`` (the world on
 highway-env), ``coopdrive.sensors`` and ``coopdrive.tracking`` (RSU perception, the
@@ -39,6 +40,17 @@ def gym_env(scenario: str = "intersection-occluded", rsu: str = "risk", **kwargs
     from coopdrive.policies.single_ego import SingleEgoEnv
 
     return SingleEgoEnv(scenario, rsu, **kwargs)
+
+
+def vector_env(scenario: str = "intersection-occluded", num_envs: int = 1, *, seed: int | None = None,
+               workers: int = 1, rsu: str = "risk", **kwargs):
+    """``num_envs`` single-ego worlds in lock-step as one ``gymnasium.vector.VectorEnv``
+    (same-step auto-reset; world i's first episode seed ``seed + i``), split over
+    ``workers`` processes; kwargs as in
+    :class:`coopdrive.policies.single_ego_vector.SingleEgoVectorEnv`."""
+    from coopdrive.policies.single_ego_vector import SingleEgoVectorEnv
+
+    return SingleEgoVectorEnv(scenario, num_envs, seed=seed, workers=workers, rsu=rsu, **kwargs)
 
 
 def _register_with_gymnasium() -> None:

@@ -41,3 +41,10 @@ def policy_streams(seed: int | None, n: int) -> list[np.random.SeedSequence]:
     """``n`` streams for the policies of an episode (in agent order), apart from the env's
     (None: fresh OS entropy, as ``reset(None)`` gives the env)."""
     return (np.random.SeedSequence() if seed is None else np.random.SeedSequence([seed, 1])).spawn(n)
+
+
+def learner_stream(seed: int | None) -> np.random.SeedSequence:
+    """The stream of the learner's own policy in an episode of the single-ego view (the
+    policy a vector env plans the learners with), apart from the env's and the team's
+    (None: fresh OS entropy)."""
+    return np.random.SeedSequence() if seed is None else np.random.SeedSequence([seed, 2])
