@@ -19,8 +19,8 @@ AutoresetMode.DISABLED`` leaves a finished world as it ended until
 uses that mode (TorchRL resets the finished worlds itself).
 
 Seeding: ``reset(seed=s)`` (or the constructor's ``seed=s`` at the first ``reset()``)
-starts world i with episode seed ``s + i``; its k-th auto-reset (k = 1, 2, ...) uses
-``s + i + k * N``. The N worlds together run the seeds s, s+1, s+2, ... each once. An
+starts world i with episode seed ``s + i``; its k-th new episode (k = 1, 2, ..., an
+auto-reset or a masked reset) has seed ``s + i + k * N``. The N worlds together run the seeds s, s+1, s+2, ... each once. An
 episode with seed e is the episode ``coopdrive.gym_env(scenario, rsu).reset(seed=e)``
 gives. ``reset(seed=[a_0, .., a_{N-1}])`` starts world i at a_i, then a_i + k N;
 ``reset()`` without a seed moves every world on to its next seed (fresh OS entropy if
@@ -236,7 +236,16 @@ class SingleEgoVectorEnv(gymnasium.vector.VectorEnv):
     def ego_policies(self, preset: str, overrides: Sequence[str] = ()) -> list[Any]:
         """One ego policy of agent preset ``preset`` per world, for :meth:`plan` (the
         ``omniv2x`` ones share one loaded planner)."""
-        return [make_agent(preset, role="ego", overrides=tuple(overrides)) for _ in range(self.num_envs)]
+        policies = [make_agent(preset, role="ego", overrides=tuple(overrides)) for _ in range(self.num_envs)]
+        self._check_odometry(policies[0])
+        return policies
+
+    def _check_odometry(self, policy: Any) -> None:
+        """A planner that reads ``ego_status`` needs worlds that observe it; unlike
+        PolicyTeam, the vector env cannot switch it on later (its spaces are fixed)."""
+        if getattr(policy, "observes_odometry", False) and "ego_status" not in self.single_observation_space.spaces:
+            raise ValueError(f"{type(policy).__name__}'s planner reads odometry (ego_status): build the vector env "
+                             f"with observe_ego_status=True")
 
     def plan(self, policies: Sequence[Any]) -> np.ndarray:
         """(N, 6, 2) float32 actions: ``policies[i]`` plans world i's ego from its latest
@@ -256,6 +265,7 @@ class SingleEgoVectorEnv(gymnasium.vector.VectorEnv):
         kind = type(policies[0])
         if any(type(p) is not kind for p in policies):
             raise ValueError("plan: the policies are of different classes; give one preset's policies")
+        self._check_odometry(policies[0])
         privileged = bool(getattr(policies[0], "privileged", False))
         if privileged and self.workers > 1:
             raise ValueError(f"plan: {kind.__name__} is privileged (it reads the world), and the worlds live in "
@@ -296,7 +306,10 @@ class SingleEgoVectorEnv(gymnasium.vector.VectorEnv):
 
     def __del__(self):
         if not getattr(self, "closed", True) and getattr(self, "shares", None):
-            self.close()
+            try:
+                self.close()
+            except Exception:  # noqa: BLE001  (at interpreter exit the pipes may be gone; workers are daemons)
+                pass
 
     def __repr__(self) -> str:
         return f"SingleEgoVectorEnv(num_envs={self.num_envs}, workers={self.workers})"

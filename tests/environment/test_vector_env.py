@@ -312,3 +312,43 @@ def test_torchrl_env_has_batch_size_n_and_passes_check_env_specs():
     np.testing.assert_array_equal(td["camera"][1, 3].numpy(), first["camera"])
     env.close()
     assert vec.closed
+
+
+def test_gymnasium_vector_wrappers_accept_it():
+    from gymnasium.wrappers.vector import RecordEpisodeStatistics
+
+    vec = RecordEpisodeStatistics(coopdrive.vector_env(SCENARIO, num_envs=2, seed=SEED, overrides=SHORT))
+    vec.reset()
+    for step in range(3):
+        *_, infos = vec.step(np.stack([_action(step, i) for i in range(2)]))
+    assert infos["_episode"].tolist() == [True, True]  # it read the same-step mode from the metadata
+    assert infos["episode"]["l"].tolist() == [3, 3]
+    vec.close()
+
+
+@pytest.mark.slow  # torch and a planner forward per step
+def test_plan_with_the_learned_planner_is_one_forward(tmp_path):
+    import torch
+
+    import omniv2x
+
+    torch.set_num_threads(1)
+    g = torch.Generator().manual_seed(0)
+    model = omniv2x.build_planner(omniv2x.PlannerConfig(
+        d_model=32, n_blocks=1, n_heads=2, feature_dim=16, backbone_channels=(4, 8), infra_layers=1, infra_heads=2))
+    model.fit_normalizer(torch.tensor([3.0, 0.0]) + 0.3 * torch.randn(64, 6, 2, generator=g))
+    folder = omniv2x.save_planner(model, tmp_path / "planner")
+    vec = coopdrive.vector_env(SCENARIO, num_envs=N, seed=SEED, overrides=SHORT)
+    vec.reset()
+    policies = vec.ego_policies("omniv2x", (f"params.checkpoint={folder}", "params.steps=2"))
+    forwards = []
+    planner = policies[0].model
+    original = planner.sample
+    planner.sample = lambda batch, **kw: forwards.append(len(batch["nav"])) or original(batch, **kw)
+    plans = vec.plan(policies)
+    assert forwards == [N] and plans.shape == (N, 6, 2)
+    # each world's plan is its own policy's, from its learner stream, to float32 rounding
+    for i, policy in enumerate(policies):
+        policy.reset(np.random.default_rng(learner_stream(SEED + i)))
+        np.testing.assert_allclose(plans[i], policy.plan(vec._obs[i], None), rtol=1e-5, atol=1e-5)
+    vec.close()
