@@ -230,6 +230,7 @@ def vector_throughput(num_envs: int, workers: int, steps: int, seed: int) -> dic
         venv.reset(seed=seed)
         reset_s = time.perf_counter() - t0
         actions = straight_plans(num_envs)
+        venv.step(actions)  # warm-up: lazy imports and first-use caches in every process
         t0 = time.perf_counter()
         for _ in range(steps):
             venv.step(actions)
