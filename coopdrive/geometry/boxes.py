@@ -14,43 +14,48 @@ import numpy as np
 from coopdrive.geometry.frames import EPS, cross2
 
 
+_CORNER_FWD = np.array([1.0, -1.0, -1.0, 1.0])  # front-left, rear-left, rear-right, front-right
+_CORNER_LEFT = np.array([1.0, 1.0, -1.0, -1.0])
+
+
 def box_corners(center: np.ndarray, heading: np.ndarray, length: np.ndarray, width: np.ndarray) -> np.ndarray:
     """(N, 4, 2) corners [m] of N boxes, counter-clockwise from the front-left.
 
     ``center`` (N, 2) [m], ``heading`` (N,) [rad], ``length`` and ``width`` (N,) [m].
     The left vector is (-sin, cos) of the heading, not the cos and sin of heading + pi/2:
-    the recorded episodes (tests/environment) depend on exactly these roundings.
+    the recorded episodes (tests/environment) depend on exactly these roundings
+    (corner = centre + (+-1) * half-length forward + (+-1) * half-width left, in that order).
     """
     center = np.asarray(center, dtype=np.float64).reshape(-1, 2)
     heading = np.asarray(heading, dtype=np.float64).reshape(-1)
-    hl = np.asarray(length, dtype=np.float64).reshape(-1) / 2
-    hw = np.asarray(width, dtype=np.float64).reshape(-1) / 2
-    c, s = np.cos(heading), np.sin(heading)
+    hl = np.asarray(length, dtype=np.float64).reshape(-1, 1) / 2
+    hw = np.asarray(width, dtype=np.float64).reshape(-1, 1) / 2
+    c, s = np.cos(heading)[:, None], np.sin(heading)[:, None]
     out = np.empty((len(center), 4, 2))
-    fx, fy, lx, ly = c * hl, s * hl, -s * hw, c * hw  # half-length forward, half-width left
-    for k, (a, b) in enumerate(((1, 1), (-1, 1), (-1, -1), (1, -1))):
-        out[:, k, 0] = center[:, 0] + a * fx + b * lx
-        out[:, k, 1] = center[:, 1] + a * fy + b * ly
+    out[..., 0] = center[:, :1] + _CORNER_FWD * (c * hl) + _CORNER_LEFT * (-s * hw)
+    out[..., 1] = center[:, 1:] + _CORNER_FWD * (s * hl) + _CORNER_LEFT * (c * hw)
     return out
-
-
-def _box_axes(corners: np.ndarray) -> np.ndarray:
-    """(..., 2, 2) the two edge directions of each box (unit vectors)."""
-    e = np.stack([corners[..., 0, :] - corners[..., 1, :], corners[..., 1, :] - corners[..., 2, :]], axis=-2)
-    return e / np.maximum(np.linalg.norm(e, axis=-1, keepdims=True), EPS)
 
 
 def paired_boxes_overlap(corners_a: np.ndarray, corners_b: np.ndarray) -> np.ndarray:
     """(...) bool: does box a[...] overlap box b[...]? Both (..., 4, 2), already paired
     up (no all-pairs matrix is built). Separating-axis test on the 4 edge directions;
-    touching boxes (zero-area contact) count as overlapping, as a collision check wants."""
-    a = np.asarray(corners_a, dtype=np.float64)
-    b = np.asarray(corners_b, dtype=np.float64)
-    axes = np.concatenate([_box_axes(a), _box_axes(b)], axis=-2)  # (..., 4, 2)
-    pa = np.einsum("...kd,...cd->...kc", axes, a)  # (..., 4 axes, 4 corners)
-    pb = np.einsum("...kd,...cd->...kc", axes, b)
-    separated = (pa.max(-1) < pb.min(-1)) | (pb.max(-1) < pa.min(-1))  # (..., 4)
-    return ~separated.any(-1)
+    touching boxes (zero-area contact) count as overlapping, as a collision check wants.
+
+    Written corner by corner with elementwise maxima: numpy reduces a length-4 last axis
+    slowly, and a right-of-way check tests thousands of pairs at once.
+    """
+    pts = np.stack([np.asarray(corners_a, dtype=np.float64), np.asarray(corners_b, dtype=np.float64)])  # (2, ..., 4, 2)
+    x, y = pts[..., 0], pts[..., 1]  # (2, ..., 4)
+    ex, ey = x[..., 0:2] - x[..., 1:3], y[..., 0:2] - y[..., 1:3]  # (2, ..., 2) edges c0 - c1, c1 - c2
+    norm = np.maximum(np.sqrt(ex * ex + ey * ey), EPS)  # np.linalg.norm's own sum of squares
+    ux = np.concatenate([ex[0] / norm[0], ex[1] / norm[1]], axis=-1)  # (..., 4) the unit axes of a, then b
+    uy = np.concatenate([ey[0] / norm[0], ey[1] / norm[1]], axis=-1)
+    p = [ux * x[..., c:c + 1] + uy * y[..., c:c + 1] for c in range(4)]  # per corner: (2, ..., 4 axes)
+    hi = np.maximum(np.maximum(p[0], p[1]), np.maximum(p[2], p[3]))
+    lo = np.minimum(np.minimum(p[0], p[1]), np.minimum(p[2], p[3]))
+    separated = (hi[0] < lo[1]) | (hi[1] < lo[0])  # (..., 4)
+    return ~(separated[..., 0] | separated[..., 1] | separated[..., 2] | separated[..., 3])
 
 
 def boxes_overlap(corners_a: np.ndarray, corners_b: np.ndarray) -> np.ndarray:

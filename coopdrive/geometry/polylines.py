@@ -50,6 +50,65 @@ def interp_polyline(points: np.ndarray, arclength: np.ndarray, s: np.ndarray) ->
     return np.stack([x, y], axis=-1), np.arctan2(d[..., 1], d[..., 0])
 
 
+class PolylineSet:
+    """Many polylines, posed in one call: :func:`interp_polyline` of each, bit for bit.
+
+    Built once from a sequence of (points (P, 2), arclength (P,)) pairs, each with at
+    least 2 points and its arc length from its own first point; :meth:`pose_at` then
+    takes per row the polyline to follow. The segment of each arc length is found once
+    over all of them, on keys shifted by a power of two per polyline; rounding can move
+    a key by a sample near a tie, which exact comparisons on the polyline's own arc
+    lengths undo. Values then follow ``np.interp``'s own formula.
+    """
+
+    def __init__(self, polylines):
+        pts = [np.asarray(p, dtype=np.float64).reshape(-1, 2) for p, _ in polylines]
+        arcs = [np.asarray(a, dtype=np.float64).reshape(-1) for _, a in polylines]
+        sizes = np.array([len(a) for a in arcs], dtype=np.int64)
+        self.starts = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)  # (Q + 1,)
+        self.points = np.concatenate(pts) if pts else np.zeros((0, 2))  # (P, 2) [m]
+        self.arclength = np.concatenate(arcs) if arcs else np.zeros(0)  # (P,) [m]
+        longest = max((float(a[-1]) for a in arcs), default=0.0)
+        self.span = 2.0 ** np.ceil(np.log2(max(longest, 1.0) + 1.0))  # [m] key shift per polyline
+        self.keys = self.arclength + np.repeat(np.arange(len(arcs)) * self.span, sizes)  # (P,) increasing
+
+    def __len__(self) -> int:
+        return len(self.starts) - 1
+
+    def pose_at(self, rows: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Positions (N, ..., 2) [m] and headings (N, ...) [rad] at arc lengths ``s``
+        (N, ...) [m] along polyline ``rows[n]`` (N,) of each row, clamped to its ends."""
+        arc, pts = self.arclength, self.points
+        s = np.asarray(s, dtype=np.float64)
+        rows = np.asarray(rows, dtype=np.int64)
+        lead = (-1,) + (1,) * (s.ndim - 1)  # each row's polyline, broadcast over the trailing axes of s
+        lo = self.starts[rows].reshape(lead)  # index of each row's first point
+        hi = (self.starts[rows + 1] - 1).reshape(lead)  # and of its last
+        s = np.clip(s, arc[lo], arc[hi])
+        j = np.searchsorted(self.keys, s + (rows * self.span).reshape(lead), side="right") - 1
+        j = np.clip(j, lo, hi)
+        while True:  # exact: the last sample of the row's own polyline with arclength <= s
+            down = (j > lo) & (arc[j] > s)
+            up = (j < hi) & (arc[np.minimum(j + 1, hi)] <= s)
+            if not (down.any() or up.any()):
+                break
+            j = j - down + up
+        k = np.minimum(j, hi - 1)  # the segment a pose lies on (the last one at the end)
+        x0, x1 = arc[k], arc[k + 1]
+        p0, p1 = pts[k], pts[k + 1]  # (N, ..., 2)
+        with np.errstate(divide="ignore", invalid="ignore"):  # a repeated point: overwritten below
+            slope = (p1 - p0) / (x1 - x0)[..., None]
+            xy = slope * (s - x0)[..., None] + p0
+            bad = np.isnan(xy)
+            if bad.any():  # np.interp's fallback for a non-finite slope: from the segment's other end
+                xy = np.where(bad, slope * (s - x1)[..., None] + p1, xy)
+                xy = np.where(np.isnan(xy) & (p0 == p1), p0, xy)
+        on_sample = ((j == hi) | (arc[j] == s))[..., None]  # np.interp returns the sample itself
+        xy = np.where(on_sample, pts[j], xy)
+        d = p1 - p0
+        return xy, np.arctan2(d[..., 1], d[..., 0])
+
+
 class Polyline:
     """A polyline extended straight past its last point: the planner's path ahead (the
     episode ends a little before the route does, and a plan may look past it).

@@ -15,7 +15,7 @@ import numpy as np
 from coopdrive.conventions import STANDING_MPS, STOP_JAM_M
 from coopdrive.geometry import box_corners, wrap_angle
 from coopdrive.sim import rules
-from coopdrive.sim.frames import hw_to_world_heading
+from coopdrive.sim.routes import RouteSet
 from coopdrive.sim.traffic import next_road_of
 
 WATCH_CROSSING_DEG = 30.0  # [deg] an ego heading this far off a vehicle's heading crosses its path
@@ -28,9 +28,11 @@ class TrafficRegulation:
     def __init__(self, world):
         self.world = world
         self.yields: frozenset = frozenset()  # (yielder uid, other uid) of the latest right-of-way check
+        self._intervals: tuple[np.ndarray, np.ndarray] | None = None  # (vehicle uids, their crosswalks)
 
     def reset(self) -> None:
         self.yields = frozenset()
+        self._intervals = None  # uids start again at 0 in the next episode
 
     def right_of_way(self) -> None:
         """Right-of-way stop points (every 0.5 s): ``yield_stop_s`` and ``stop_hard`` of
@@ -39,15 +41,12 @@ class TrafficRegulation:
         vs = world.road.vehicles
         if len(vs) < 2:
             return
-        xy, _ = world.vehicle_kinematics()
+        va = world._vehicle_arrays()
         stop, hard, self.yields = rules.right_of_way(
             routes=[v.itinerary for v in vs], progress=np.array([v.route_progress for v in vs]),
-            speed=np.array([v.speed for v in vs]), position=xy,
-            heading=hw_to_world_heading(np.array([v.heading for v in vs])),
-            length=np.array([v.LENGTH for v in vs]), width=np.array([v.WIDTH for v in vs]),
+            speed=va.speed, position=va.xy, heading=va.heading, length=va.size[:, 0], width=va.size[:, 1],
             priority=np.array([v.lane.priority for v in vs]), road_key=[v.lane_index[:2] for v in vs],
-            next_key=[next_road_of(v, v.lane_index) for v in vs],
-            uid=np.array([v.uid for v in vs]), previous=self.yields,
+            next_key=[next_road_of(v, v.lane_index) for v in vs], uid=va.uid, previous=self.yields,
         )
         for v, s, h in zip(vs, stop, hard):
             front = v.route_progress + v.LENGTH / 2
@@ -76,22 +75,31 @@ class TrafficRegulation:
         front = np.array([v.route_progress + v.LENGTH / 2 for v in vs])
         if world.layout.crosswalks and world.scenario.traffic.crosswalk_yield:
             on, ready = world.vrus.crosswalk_state()
-            ivs = [world.routes.crosswalks(*v.cw_key) for v in vs]
-            k = max(len(iv) for iv in ivs)
-            padded = np.full((len(vs), k, 3), -1.0)
-            for r, iv in enumerate(ivs):
-                padded[r, :len(iv)] = iv
-            cw = rules.crosswalk_gaps(front, np.array([v.speed for v in vs]), padded, on, ready)
+            cw = rules.crosswalk_gaps(front, world._vehicle_arrays().speed, self._crosswalk_intervals(), on, ready)
         else:
             cw = np.full(len(vs), np.inf)
-        for v, g, f in zip(vs, cw, front):
-            y = v.yield_stop_s - f
-            # past its stop point it is in the conflict already: clear the junction rather
-            # than park in the crossing path (slow or not); a hard stop (someone standing
-            # in its way) is never skipped
-            committed = y < -rules.PAST_STOP_M and not v.stop_hard
-            v.crosswalk_gap, v.yield_gap = g, (np.inf if committed else max(y, 0.0))
-            v.stop_gap = min(v.crosswalk_gap, v.yield_gap)
+        y = np.array([v.yield_stop_s for v in vs]) - front
+        # past its stop point it is in the conflict already: clear the junction rather
+        # than park in the crossing path (slow or not); a hard stop (someone standing
+        # in its way) is never skipped
+        committed = (y < -rules.PAST_STOP_M) & ~np.array([v.stop_hard for v in vs], dtype=bool)
+        yield_gap = np.where(committed, np.inf, np.maximum(y, 0.0))
+        stop_gap = np.minimum(cw, yield_gap)
+        for v, g, yg, sg in zip(vs, cw.tolist(), yield_gap.tolist(), stop_gap.tolist()):
+            v.crosswalk_gap, v.yield_gap, v.stop_gap = g, yg, sg
+
+    def _crosswalk_intervals(self) -> np.ndarray:
+        """(V, K, 3) the crosswalks along each vehicle's route, padded with id -1 (the
+        ``intervals`` of :func:`rules.crosswalk_gaps`); rebuilt when the vehicles change."""
+        uid = self.world._vehicle_arrays().uid
+        if self._intervals is None or not np.array_equal(self._intervals[0], uid):
+            vs = self.world.road.vehicles
+            ivs = [self.world.routes.crosswalks(*v.cw_key) for v in vs]
+            padded = np.full((len(vs), max(len(iv) for iv in ivs), 3), -1.0)
+            for r, iv in enumerate(ivs):
+                padded[r, :len(iv)] = iv
+            self._intervals = (uid, padded)
+        return self._intervals[1]
 
     def watch_egos(self) -> None:
         """Every frame, traffic checks that no ego stands in its way within braking
@@ -103,26 +111,26 @@ class TrafficRegulation:
         world = self.world
         if not world.egos or not world.traffic:
             return
-        e_xy = np.array([e.world_xy for e in world.egos])
-        e_head = np.array([e.world_heading for e in world.egos])
-        e_slow = np.array([e.speed < STANDING_MPS for e in world.egos])
-        e_box = box_corners(e_xy, e_head, np.array([e.LENGTH for e in world.egos]),
-                            np.array([e.WIDTH for e in world.egos]))
-        xy, _ = world.vehicle_kinematics()
-        heading = hw_to_world_heading(np.array([v.heading for v in world.traffic]))
+        va = world._vehicle_arrays()
         first = len(world.egos)  # road.vehicles = egos, then traffic
-        speed = np.maximum([float(v.speed) for v in world.traffic], 0.0)  # (T,)
-        length = np.array([v.LENGTH for v in world.traffic])
+        e_xy, e_head = va.xy[:first], va.heading[:first]
+        e_slow = va.speed[:first] < STANDING_MPS
+        e_box = box_corners(e_xy, e_head, va.size[:first, 0], va.size[:first, 1])
+        heading = va.heading[first:]
+        speed = np.maximum(va.speed[first:], 0.0)  # (T,)
+        length, width = va.size[first:, 0], va.size[first:, 1]
         reach = speed ** 2 / (2 * rules.WATCH_BRAKE) + rules.WATCH_MARGIN_M + 0.5 * length + 5.0
         crossing = np.abs(wrap_angle(e_head[None] - heading[:, None])) > np.deg2rad(WATCH_CROSSING_DEG)
-        dist = np.hypot(*(e_xy[None] - xy[first:, None]).transpose(2, 0, 1))  # (T, E)
+        dist = np.hypot(*(e_xy[None] - va.xy[first:, None]).transpose(2, 0, 1))  # (T, E)
         watched = (dist < reach[:, None]) & (e_slow[None] | crossing)  # (T, E): the only pairs worth a path test
-        for k in np.flatnonzero(watched.any(axis=1)):
-            v = world.traffic[k]
-            if v.crashed:
-                continue
-            gap = rules.distance_to_standing(v.itinerary, v.route_progress, float(speed[k]), v.LENGTH, v.WIDTH,
-                                             e_box[watched[k]])
+        rows = [k for k in np.flatnonzero(watched.any(axis=1)).tolist() if not world.traffic[k].crashed]
+        if not rows:
+            return
+        near = [world.traffic[k] for k in rows]
+        gaps = rules.distances_to_standing(RouteSet([v.itinerary for v in near]),
+                                           np.array([v.route_progress for v in near]), speed[rows], length[rows],
+                                           width[rows], e_box, watched[rows])
+        for v, gap in zip(near, gaps.tolist()):
             if np.isfinite(gap):
                 v.stop_gap = min(v.stop_gap, gap)
                 v.stop_hard = True

@@ -18,7 +18,7 @@ from functools import cached_property
 import numpy as np
 from highway_env.road.road import RoadNetwork
 
-from coopdrive.geometry import (curve_speeds, interp_polyline, points_in_convex, polyline_arclength, project_on_polyline,
+from coopdrive.geometry import (PolylineSet, curve_speeds, interp_polyline, points_in_convex, polyline_arclength, project_on_polyline,
                                 wrap_angle)
 from coopdrive.sim.frames import hw_to_world_heading, hw_to_world_xy
 
@@ -118,6 +118,11 @@ class Route:
         pts, _ = self.pose_at(np.arange(0.0, self.length + CURVE_GRID_M, CURVE_GRID_M))
         return curve_speeds(pts, TURN_LAT_ACCEL, TURN_DECEL).tolist()
 
+    @cached_property
+    def curve_speed_array(self) -> np.ndarray:
+        """``curve_speed_table`` as an array (batched lookups: :class:`RouteSet`)."""
+        return np.asarray(self.curve_speed_table, dtype=np.float64)
+
     def curve_speed(self, s: float) -> float:
         """[m/s] the bend speed limit at route arc length ``s`` [m] (see ``curve_speed_table``)."""
         table = self.curve_speed_table
@@ -133,6 +138,62 @@ class Route:
         for k, (sk, t) in enumerate(zip(np.asarray(s_free, dtype=np.float64).tolist(), times.tolist())):
             here += min(sk - s_prev, max(self.curve_speed(here), floor_mps) * (t - t_prev))
             out[k], s_prev, t_prev = here, sk, t
+        return out
+
+
+class RouteSet:
+    """The routes of many vehicles, one row each (vehicles may share a route): their poses
+    and bend-slowed predictions in one numpy call per query instead of one per vehicle,
+    equal bit for bit to :meth:`Route.pose_at` and :meth:`Route.slowed_for_bends`."""
+
+    # (route ids) -> (the routes, their PolylineSet, curve-speed tables, table starts, sizes):
+    # a frame's vehicles drive the same few routes, so the concatenation is built once
+    _packed: dict = {}
+
+    def __init__(self, routes):
+        index: dict[int, int] = {}
+        unique: list[Route] = []
+        rows = []
+        for r in routes:
+            if id(r) not in index:
+                index[id(r)] = len(unique)
+                unique.append(r)
+            rows.append(index[id(r)])
+        self.rows = np.array(rows, dtype=np.int64)  # (N,) index of each row's route in `unique`
+        key = tuple(index)
+        if key not in self._packed:
+            if len(self._packed) >= 256:  # bounded; the routes it holds keep their ids unique
+                self._packed.clear()
+            tables = [r.curve_speed_array for r in unique]
+            sizes = np.array([len(t) for t in tables], dtype=np.int64)
+            self._packed[key] = (unique, PolylineSet([(r.points, r.arclength) for r in unique]),
+                                 np.concatenate(tables) if tables else np.zeros(0), np.cumsum(sizes) - sizes, sizes)
+        _, self.polylines, self.table, starts, sizes = self._packed[key]
+        self.table_start = starts[self.rows]  # (N,) where each row's curve_speed_table starts in `table`
+        self.table_last = sizes[self.rows] - 1  # (N,) its last entry
+
+    def __len__(self) -> int:
+        return len(self.rows)
+
+    def pose_at(self, s: np.ndarray, which: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Positions (K, ..., 2) [m] and headings (K, ...) [rad] at arc lengths ``s`` (K, ...)
+        [m] of rows ``which`` (K,) (default: all rows, K = N) along their routes."""
+        rows = self.rows if which is None else self.rows[which]
+        return self.polylines.pose_at(rows, s)
+
+    def slowed_for_bends(self, s_now: np.ndarray, s_free: np.ndarray, times: np.ndarray,
+                         floor_mps: float = 0.0) -> np.ndarray:
+        """(N, T) :meth:`Route.slowed_for_bends` of every row: ``s_now`` (N,) [m], ``s_free``
+        (N, T) [m] at ``times`` (T,) [s]. The same float operations, all rows at once."""
+        here = np.array(s_now, dtype=np.float64)
+        s_prev, t_prev = here.copy(), 0.0
+        s_free = np.asarray(s_free, dtype=np.float64)
+        out = np.empty(s_free.shape)
+        for k, t in enumerate(np.asarray(times, dtype=np.float64).tolist()):
+            cell = np.minimum(np.maximum((here / CURVE_GRID_M).astype(np.int64), 0), self.table_last)
+            limit = np.maximum(self.table[self.table_start + cell], floor_mps)
+            here = here + np.minimum(s_free[:, k] - s_prev, limit * (t - t_prev))
+            out[:, k], s_prev, t_prev = here, s_free[:, k], t
         return out
 
 

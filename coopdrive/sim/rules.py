@@ -31,6 +31,7 @@ import numpy as np
 
 from coopdrive.conventions import STANDING_MPS
 from coopdrive.geometry import box_corners, paired_boxes_overlap
+from coopdrive.sim.routes import RouteSet
 
 HORIZON_S = 3.0  # [s] prediction horizon (highway-env: 3 s)
 PRED_STEP_S = 0.25  # [s] (highway-env: 0.25 s)
@@ -53,25 +54,17 @@ PAST_STOP_M = 1.0  # [m] a front bumper this far past its stop point is in the c
 
 
 def predict_boxes(routes, progress: np.ndarray, speed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Positions (N, T, 2) [m] and headings (N, T) [rad] along each vehicle's route.
-
-    Vehicles sharing a route (the usual case: a junction has a dozen) are interpolated
-    in one call.
-    """
-    n = len(routes)
-    pos = np.zeros((n, len(TIMES), 2))
-    head = np.zeros((n, len(TIMES)))
-    s_all = np.zeros((n, len(TIMES)))  # (N, T) [m] along the route: speed now, slowed in the bends
+    """Positions (N, T, 2) [m] and headings (N, T) [rad] along each vehicle's route
+    (``routes``: one per vehicle, a sequence or a :class:`RouteSet`), all in one call."""
+    rs = routes if isinstance(routes, RouteSet) else RouteSet(routes)
+    progress = np.asarray(progress, dtype=np.float64)
+    s_all = np.zeros((len(rs), len(TIMES)))  # (N, T) [m] along the route: speed now, slowed in the bends
     s_all[:, 0] = progress
     v_now = np.maximum(speed, CREEP_MPS)
-    for i, r in enumerate(routes):
-        s_all[i, 1:] = r.slowed_for_bends(progress[i], progress[i] + v_now[i] * TIMES[1:], TIMES[1:], CREEP_MPS)
-    groups: dict[int, list[int]] = {}
-    for i, r in enumerate(routes):
-        groups.setdefault(id(r), []).append(i)
-    for rows in groups.values():
-        pos[rows], head[rows] = routes[rows[0]].pose_at(s_all[rows])
-    return pos, head
+    if len(rs):
+        s_all[:, 1:] = rs.slowed_for_bends(progress, progress[:, None] + v_now[:, None] * TIMES[1:], TIMES[1:],
+                                           CREEP_MPS)
+    return rs.pose_at(s_all)
 
 
 def right_of_way(routes, progress: np.ndarray, speed: np.ndarray, position: np.ndarray, heading: np.ndarray,
@@ -95,6 +88,7 @@ def right_of_way(routes, progress: np.ndarray, speed: np.ndarray, position: np.n
     if n < 2:
         return stop, hard, frozenset()
     t = len(TIMES)
+    routes = RouteSet(routes)  # every route query below is one call for all vehicles
     pos, head = predict_boxes(routes, progress, speed)
     pos[:, 0], head[:, 0] = position, heading  # t = 0 is where they are now
     v_pred = np.maximum(speed, CREEP_MPS)
@@ -194,38 +188,53 @@ def distance_to_standing(route, progress: float, speed: float, length: float, wi
     ``boxes`` (K, 4, 2) (slow vehicles as they stand) that its route runs into within
     its braking distance plus ``WATCH_MARGIN_M``; inf if none. The per-frame watch on
     the egos (TrafficRegulation.watch_egos): an ego is a policy that may stop anywhere at any
-    moment, which the 0.5 s right-of-way check sees up to half a second late."""
-    reach = speed * speed / (2 * WATCH_BRAKE) + WATCH_MARGIN_M
-    ds = BLOCK_SAMPLES_M[BLOCK_SAMPLES_M <= reach]
-    m = len(ds)
-    pts, hd = route.pose_at(progress + ds)
-    own = box_corners(pts, hd, np.full(m, length + 2 * BLOCK_MARGIN_M), np.full(m, width + 2 * WATCH_SIDE_M))
-    k = len(boxes)
-    hit = paired_boxes_overlap(np.repeat(own, k, axis=0), np.tile(boxes, (m, 1, 1))).reshape(m, k).any(axis=1)
-    if not hit.any():
-        return np.inf
-    return float(ds[max(int(np.argmax(hit)) - 1, 0)])
+    moment, which the 0.5 s right-of-way check sees up to half a second late.
+    One vehicle's :func:`distances_to_standing`."""
+    boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 4, 2)
+    return float(distances_to_standing(RouteSet([route]), np.array([progress], dtype=np.float64),
+                                       np.array([speed], dtype=np.float64), np.array([length], dtype=np.float64),
+                                       np.array([width], dtype=np.float64), boxes,
+                                       np.ones((1, len(boxes)), dtype=bool))[0])
 
 
-def _block_points(routes, progress, length, width, now, a, b) -> np.ndarray:
+def distances_to_standing(routes: RouteSet, progress: np.ndarray, speed: np.ndarray, length: np.ndarray,
+                          width: np.ndarray, boxes: np.ndarray, watched: np.ndarray) -> np.ndarray:
+    """(K,) :func:`distance_to_standing` of K vehicles at once [m]: vehicle k follows row
+    k of ``routes``, is at ``progress[k]`` [m] with ``speed[k]`` [m/s] and box size
+    ``length[k]``, ``width[k]`` [m], and watches the boxes ``boxes[watched[k]]`` of
+    ``boxes`` (E, 4, 2); ``watched`` (K, E) bool."""
+    k = len(progress)
+    reach = speed * speed / (2 * WATCH_BRAKE) + WATCH_MARGIN_M  # (K,) [m]
+    within = BLOCK_SAMPLES_M[None, :] <= reach[:, None]  # (K, M) the samples each one looks at
+    m = int(within.sum(axis=1).max(initial=0))  # BLOCK_SAMPLES_M increases: a prefix each
+    if not k or not m or not len(boxes):
+        return np.full(k, np.inf)
+    ds = BLOCK_SAMPLES_M[:m]
+    pts, hd = routes.pose_at(progress[:, None] + ds)  # (K, m, 2)
+    own = box_corners(pts.reshape(-1, 2), hd.reshape(-1), np.repeat(length + 2 * BLOCK_MARGIN_M, m),
+                      np.repeat(width + 2 * WATCH_SIDE_M, m)).reshape(k, m, 1, 4, 2)
+    hit = paired_boxes_overlap(*np.broadcast_arrays(own, boxes[None, None]))  # (K, m, E)
+    hit = (hit & watched[:, None, :]).any(axis=2) & within[:, :m]  # (K, m)
+    first = np.maximum(np.argmax(hit, axis=1) - 1, 0)
+    return np.where(hit.any(axis=1), ds[first], np.inf)
+
+
+def _block_points(routes: RouteSet, progress, length, width, now, a, b) -> np.ndarray:
     """Front-bumper stop points (route arc length [m]) of vehicles ``a[k]`` just before the
     box of ``b[k]`` as it stands: the last place along a's route (every 0.5 m) where its
     own box, lengthened by ``BLOCK_MARGIN_M``, stays clear of it (inf if none meets it
     within ``STOP_SEARCH_M``)."""
     m = len(BLOCK_SAMPLES_M)
-    out = np.full(len(a), np.inf)
-    for k, (i, j) in enumerate(zip(a, b)):
-        pts, hd = routes[i].pose_at(progress[i] + BLOCK_SAMPLES_M)
-        own = box_corners(pts, hd, np.full(m, length[i] + 2 * BLOCK_MARGIN_M), np.full(m, width[i]))
-        hit = paired_boxes_overlap(own, np.repeat(now[j][None], m, axis=0))
-        if hit.any():
-            first = int(np.argmax(hit))
-            # the sample before the first touching one is clear; its front bumper is the stop
-            out[k] = progress[i] + BLOCK_SAMPLES_M[max(first - 1, 0)] + length[i] / 2
-    return out
+    pts, hd = routes.pose_at(progress[a][:, None] + BLOCK_SAMPLES_M, which=a)  # (K, M, 2)
+    own = box_corners(pts.reshape(-1, 2), hd.reshape(-1), np.repeat(length[a] + 2 * BLOCK_MARGIN_M, m),
+                      np.repeat(width[a], m)).reshape(len(a), m, 4, 2)
+    hit = paired_boxes_overlap(*np.broadcast_arrays(own, now[b][:, None]))  # (K, M)
+    # the sample before the first touching one is clear; its front bumper is the stop
+    first = np.maximum(np.argmax(hit, axis=1) - 1, 0)
+    return np.where(hit.any(axis=1), progress[a] + BLOCK_SAMPLES_M[first] + length[a] / 2, np.inf)
 
 
-def _stop_points(routes, progress, v_pred, length, width, big, first, a, b) -> np.ndarray:
+def _stop_points(routes: RouteSet, progress, v_pred, length, width, big, first, a, b) -> np.ndarray:
     """Where each vehicle ``a[k]`` would stop for ``b[k]`` (route arc length [m]): before
     the first place along its route where its box meets the other's predicted path (at
     any time: a place, stable from one check to the next); the timed first meeting if
@@ -234,10 +243,10 @@ def _stop_points(routes, progress, v_pred, length, width, big, first, a, b) -> n
     m = len(STOP_SAMPLES_M)
     who = np.unique(a)
     own = np.zeros((len(routes), m, 4, 2))
-    for k in who:  # each candidate yielder's route ahead, sampled every 1.5 m
-        ahead = progress[k] + STOP_SAMPLES_M
-        pts, hd = routes[k].pose_at(ahead)
-        own[k] = box_corners(pts, hd, np.full(m, length[k] * LENGTH_FACTOR), np.full(m, width[k] * WIDTH_FACTOR))
+    # each candidate yielder's route ahead, sampled every 1.5 m
+    pts, hd = routes.pose_at(progress[who][:, None] + STOP_SAMPLES_M, which=who)  # (W, M, 2)
+    own[who] = box_corners(pts.reshape(-1, 2), hd.reshape(-1), np.repeat(length[who] * LENGTH_FACTOR, m),
+                           np.repeat(width[who] * WIDTH_FACTOR, m)).reshape(len(who), m, 4, 2)
     own_c = 0.5 * (own[:, :, 0] + own[:, :, 2])  # (N, M, 2) sample box centres
     big_c = 0.5 * (big[:, :, 0] + big[:, :, 2])  # (N, T, 2)
     reach = 0.5 * LENGTH_FACTOR * (length[a] + length[b]) + 0.5 * (width[a] + width[b])  # (2P,)

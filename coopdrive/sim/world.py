@@ -13,6 +13,7 @@ generators seeded by :meth:`World.reset`.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Callable, Sequence
 
 import numpy as np
@@ -34,6 +35,20 @@ from coopdrive.sim.vrus import VruPopulation
 SPAWN_CLEARANCE_M = 15.0  # [m] a new vehicle needs this much room to everyone else (highway-env: 15)
 SPAWN_S_M = 5.0  # [m] where new vehicles enter along their entry lane (highway-env: 5 + N(0, 1))
 LEAVE_MARGIN_LENGTHS = 4.0  # vehicles this many lengths before their route's end leave (highway-env: 4)
+
+
+@dataclass(frozen=True)
+class VehicleArrays:
+    """The world-frame state of ``road.vehicles`` (egos first, then traffic), one row
+    per vehicle: what the regulation, the crash tests, the pedestrians and the snapshot
+    all read in a frame, gathered once (:meth:`World._vehicle_arrays`)."""
+
+    xy: np.ndarray  # (V, 2) [m]
+    velocity: np.ndarray  # (V, 2) [m/s]
+    heading: np.ndarray  # (V,) [rad], world frame
+    speed: np.ndarray  # (V,) [m/s], highway-env's signed speed
+    size: np.ndarray  # (V, 3) length, width, height [m]
+    uid: np.ndarray  # (V,) int64
 
 
 def world_streams(seed: int | None) -> list[np.random.Generator]:
@@ -246,11 +261,9 @@ class World:
         self.road.act()
         self.road.step(FRAME_DT_S)
         self._kin = None  # vehicles moved: recompute their world-frame state once
-        snap_xy, snap_vel = self.vehicle_kinematics()
-        vs = self.road.vehicles
-        self.vrus.step(FRAME_DT_S, self.rng_vru, self._new_uid, self.crosswalk_centers, snap_xy, snap_vel,
-                       vehicle_heading=hw_to_world_heading(np.array([v.heading for v in vs], dtype=np.float64)),
-                       vehicle_size=np.array([(v.LENGTH, v.WIDTH) for v in vs], dtype=np.float64).reshape(-1, 2))
+        va = self._vehicle_arrays()
+        self.vrus.step(FRAME_DT_S, self.rng_vru, self._new_uid, self.crosswalk_centers, va.xy, va.velocity,
+                       vehicle_heading=va.heading, vehicle_size=va.size[:, :2])
         resolve_contacts(self, before)
         for v in self.traffic:
             if v.crashed:
@@ -261,16 +274,28 @@ class World:
     def vehicle_kinematics(self) -> tuple[np.ndarray, np.ndarray]:
         """World positions (V, 2) [m] and velocities (V, 2) [m/s] of road.vehicles (cached
         until the vehicles move or the list changes: :meth:`invalidate_kinematics`)."""
+        va = self._vehicle_arrays()
+        return va.xy, va.velocity
+
+    def _vehicle_arrays(self) -> VehicleArrays:
+        """The world-frame state of ``road.vehicles``, gathered from the vehicle objects once
+        per change (cached until the vehicles move or the list changes:
+        :meth:`invalidate_kinematics`)."""
         vs = self.road.vehicles
         if self._kin is not None and self._kin[0] == len(vs):
-            return self._kin[1], self._kin[2]
+            return self._kin[1]
         if not vs:
-            return np.zeros((0, 2)), np.zeros((0, 2))
-        state = np.array([(v.position[0], v.position[1], v.heading, v.speed) for v in vs])  # highway-env frame
-        xy = hw_to_world_xy(state[:, :2])
-        vel = hw_to_world_xy(state[:, 3:4] * np.stack([np.cos(state[:, 2]), np.sin(state[:, 2])], axis=-1))
-        self._kin = (len(vs), xy, vel)
-        return xy, vel
+            z2 = np.zeros((0, 2))
+            va = VehicleArrays(z2, z2, np.zeros(0), np.zeros(0), np.zeros((0, 3)), np.zeros(0, dtype=np.int64))
+        else:
+            state = np.array([(v.position[0], v.position[1], v.heading, v.speed, v.LENGTH, v.WIDTH, v.height)
+                              for v in vs], dtype=np.float64)  # highway-env frame
+            xy = hw_to_world_xy(state[:, :2])
+            vel = hw_to_world_xy(state[:, 3:4] * np.stack([np.cos(state[:, 2]), np.sin(state[:, 2])], axis=-1))
+            va = VehicleArrays(xy, vel, hw_to_world_heading(state[:, 2]), state[:, 3], state[:, 4:7],
+                               np.array([v.uid for v in vs], dtype=np.int64))
+        self._kin = (len(vs), va)
+        return va
 
     def _end_of_step(self) -> None:
         tc = self.scenario.traffic
@@ -290,27 +315,20 @@ class World:
         """Ground truth of every road user now: egos first, then traffic, then VRUs."""
         vs = self.road.vehicles
         n_v = len(vs)
-        if n_v:
-            xy, vel = self.vehicle_kinematics()
-            heading = hw_to_world_heading(np.array([v.heading for v in vs], dtype=np.float64))
-            size = np.array([[v.LENGTH, v.WIDTH, v.height] for v in vs], dtype=np.float64)
-            ids = np.array([v.uid for v in vs], dtype=np.int64)
-        else:
-            xy = vel = np.zeros((0, 2))
-            heading = np.zeros(0)
-            size = np.zeros((0, 3))
-            ids = np.zeros(0, dtype=np.int64)
+        va = self._vehicle_arrays()
         p_xy, p_h, p_v, p_size = self.vrus.state()
+        size = np.concatenate([va.size, p_size])  # new arrays: a snapshot shares nothing with the world
         return Snapshot(
             time_s=round(self.time_s, 9),
-            ids=np.concatenate([ids, self.vrus.uid]).astype(np.int64),
+            ids=np.concatenate([va.uid, self.vrus.uid]).astype(np.int64),
             classes=np.concatenate([np.full(n_v, ObjectClass.VEHICLE, dtype=np.int8), self.vrus.cls]).astype(np.int8),
-            position=np.concatenate([xy, p_xy]).astype(np.float64),
-            heading=np.concatenate([np.asarray(heading).reshape(-1), p_h]).astype(np.float64),
-            velocity=np.concatenate([vel, p_v[:, None] * np.stack([np.cos(p_h), np.sin(p_h)], -1)]).astype(np.float64),
-            length=np.concatenate([size[:, 0], p_size[:, 0]]),
-            width=np.concatenate([size[:, 1], p_size[:, 1]]),
-            height=np.concatenate([size[:, 2], p_size[:, 2]]),
+            position=np.concatenate([va.xy, p_xy]).astype(np.float64),
+            heading=np.concatenate([va.heading, p_h]).astype(np.float64),
+            velocity=np.concatenate([va.velocity, p_v[:, None] * np.stack([np.cos(p_h), np.sin(p_h)], -1)]
+                                    ).astype(np.float64),
+            length=size[:, 0].copy(),
+            width=size[:, 1].copy(),
+            height=size[:, 2].copy(),
             ego_rows=tuple(range(len(self.egos))),
         )
 
