@@ -260,7 +260,8 @@ class VruPopulation:
             across = np.abs(-rel[..., 0] * s + rel[..., 1] * c)
             return np.minimum(0.5 * size[None, :, 0] - along, 0.5 * size[None, :, 1] - across) + reach[:, None]
 
-        now, nxt = depth(self.pose_at(self.s)[0]), depth(self.pose_at(s_next)[0])
+        xy_now_next = self.pose_at(np.stack([self.s, s_next], axis=1))[0]  # (N, 2 instants, 2): one call
+        now, nxt = depth(xy_now_next[:, 0]), depth(xy_now_next[:, 1])
         return ((nxt > 0) & (nxt > now + 1e-9)).any(axis=1)
 
     def _gaps(self, centers: np.ndarray, xy: np.ndarray, vel: np.ndarray) -> np.ndarray:

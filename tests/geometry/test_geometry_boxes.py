@@ -62,3 +62,23 @@ def test_points_in_convex_on_the_edge_and_with_tolerance():
     pts = np.array([[0.0, 0.0], [1.0, 0.0], [1.0 + 1e-12, 0.0], [2.0, 0.0]])
     np.testing.assert_array_equal(g.points_in_convex(pts, square), [True, True, False, False])
     np.testing.assert_array_equal(g.points_in_convex(pts, square, tolerance=1e-9), [True, True, True, False])
+
+
+def test_paired_overlap_agrees_with_the_general_polygon_test_touching_included():
+    rng = np.random.default_rng(11)
+    # random boxes (no ties) and integer axis-aligned ones that often just touch: the
+    # separating-axis test on unit axes and convex_overlap's unnormalised normals agree
+    n = 400
+    a = g.box_corners(rng.normal(size=(n, 2)) * 4, rng.uniform(-4, 4, n), rng.uniform(0.5, 12, n), rng.uniform(0.5, 3, n))
+    b = g.box_corners(rng.normal(size=(n, 2)) * 4, rng.uniform(-4, 4, n), rng.uniform(0.5, 12, n), rng.uniform(0.5, 3, n))
+    c = rng.integers(-4, 4, (n, 2)).astype(float)
+    size = rng.integers(1, 4, (n, 2)).astype(float)
+    ia = g.box_corners(c, np.zeros(n), size[:, 0], size[:, 1])
+    ib = g.box_corners(c + rng.integers(-3, 4, (n, 2)), np.zeros(n), size[::-1, 0], size[::-1, 1])
+    for x, y in ((a, b), (ia, ib)):
+        got = g.paired_boxes_overlap(x, y)
+        np.testing.assert_array_equal(got, g.convex_overlap(x, y))
+        assert 0.1 < got.mean() < 0.9
+        np.testing.assert_array_equal(g.paired_boxes_overlap(x.reshape(20, 20, 4, 2), y.reshape(20, 20, 4, 2)),
+                                      got.reshape(20, 20))  # any leading shape
+    assert g.paired_boxes_overlap(np.zeros((0, 4, 2)), np.zeros((0, 4, 2))).shape == (0,)

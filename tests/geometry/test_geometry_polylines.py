@@ -56,3 +56,29 @@ def test_route_poses_clamp_and_the_planner_path_extends():
     np.testing.assert_allclose([s[0], lat[0]], [4.0, 1.5])
     single_point = g.Polyline(np.array([[2.0, 3.0]]))  # nothing left of the route: straight ahead
     np.testing.assert_allclose(single_point.pose_at(np.array([1.0]))[0], [[3.0, 3.0]])
+
+
+def test_polyline_set_poses_equal_interp_polyline_bit_for_bit():
+    rng = np.random.default_rng(7)
+    for q in (1, 2, 6):
+        polys = []
+        for _ in range(q):
+            p = np.cumsum(rng.normal(size=(int(rng.integers(2, 200)), 2)) * rng.uniform(0.05, 3.0), axis=0)
+            if rng.random() < 0.7:  # repeated points, as a clipped route end has
+                k = int(rng.integers(len(p)))
+                p = np.vstack([np.insert(p, k, p[k], axis=0), p[-1:], p[-1:]])
+            polys.append((p, g.polyline_arclength(p)))
+        ps = g.PolylineSet(polys)
+        assert len(ps) == q
+        for n in (0, 1, 13):
+            rows = rng.integers(0, q, n)
+            ends = np.array([a[-1] for _, a in polys])[rows]
+            s = rng.uniform(-0.3, 1.3, (n, 5)) * ends[:, None]  # past both ends too
+            if n:
+                s[:, 0], s[:, 1] = ends, [polys[r][1][int(rng.integers(len(polys[r][1])))] for r in rows]
+            xy, h = ps.pose_at(rows, s)
+            assert xy.shape == (n, 5, 2) and h.shape == (n, 5)
+            for k, r in enumerate(rows):
+                want_xy, want_h = g.interp_polyline(*polys[r], s[k])
+                np.testing.assert_array_equal(xy[k], want_xy)
+                np.testing.assert_array_equal(h[k], want_h)
