@@ -2,7 +2,7 @@
 
 highway-env tests every pair of road objects in Python after each step; here a
 bounding-circle filter over all pairs at once leaves a few candidates for an exact
-separating-axis test, both in numpy.
+separating-axis test, both in numpy, vehicle-vehicle and vehicle-VRU pairs together.
 """
 
 from __future__ import annotations
@@ -24,44 +24,46 @@ class Contacts:
     vehicles_striking: np.ndarray  # (L,) vehicles overlapping a VRU
 
 
+# [m] slack on the bounding-circle filter: rounding can never drop a pair that touches
+BROAD_SLACK_M = 1e-6
+
+
 def frame_contacts(xy: np.ndarray, heading: np.ndarray, size: np.ndarray,
                    occluders: tuple[list[np.ndarray], np.ndarray], vrus) -> Contacts:
     """All contacts of vehicles at world positions ``xy`` (V, 2) [m], headings (V,) [rad]
     and (length, width) ``size`` (V, 2) [m] with each other, with the occluders
-    (polygons and their bounds) and with VRUs (``VruPopulation.state()`` or None)."""
+    (polygons and their bounds) and with VRUs (``VruPopulation.state()`` or None).
+
+    One bounding-circle filter over every (vehicle, vehicle or VRU) pair, then one exact
+    separating-axis test of the few candidates, both kinds together."""
+    n = len(xy)
     corners = box_corners(xy, heading, size[:, 0], size[:, 1])
     radius = 0.5 * np.hypot(size[:, 0], size[:, 1])
-    ii, jj = box_pairs(corners, radius, corners, radius, same=True)
     into = np.flatnonzero(occluder_hits(corners, *occluders))
-    struck = striking = np.zeros(0, dtype=np.int64)
+    e = np.zeros(0, dtype=np.int64)
     if vrus is not None:
         vxy, vh, _, vsize = vrus
-        vc = box_corners(vxy, vh, vsize[:, 0], vsize[:, 1])
-        a, b = box_pairs(corners, radius, vc, 0.5 * np.hypot(vsize[:, 0], vsize[:, 1]), same=False)
-        struck, striking = np.unique(b), np.unique(a)
-    return Contacts(list(zip(ii.tolist(), jj.tolist())), into, struck, striking)
-
-
-def box_pairs(corners_a: np.ndarray, radius_a: np.ndarray, corners_b: np.ndarray, radius_b: np.ndarray,
-              same: bool) -> tuple[np.ndarray, np.ndarray]:
-    """Indices (i, j) of overlapping boxes between set A (Na, 4, 2) and B (Nb, 4, 2).
-
-    ``radius_*`` are bounding-circle radii [m]; with ``same`` (A is B) only i < j pairs.
-    """
-    if not len(corners_a) or not len(corners_b):
-        e = np.zeros(0, dtype=np.int64)
-        return e, e
-    ca = 0.5 * (corners_a[:, 0] + corners_a[:, 2])  # box centres: midpoints of a diagonal
-    cb = 0.5 * (corners_b[:, 0] + corners_b[:, 2])
-    d = np.hypot(*(ca[:, None, :] - cb[None, :, :]).transpose(2, 0, 1))
-    near = d <= radius_a[:, None] + radius_b[None, :]
-    if same:
-        near &= np.triu(np.ones_like(near), 1)
+        o_xy = np.concatenate([xy, vxy])  # (V + M, 2) the others: vehicles, then VRUs
+        o_r = np.concatenate([radius, 0.5 * np.hypot(vsize[:, 0], vsize[:, 1])])
+    else:
+        o_xy, o_r = xy, radius
+    dx = o_xy[None, :, 0] - xy[:, None, 0]  # (V, V + M)
+    dy = o_xy[None, :, 1] - xy[:, None, 1]
+    reach = radius[:, None] + o_r[None, :] + BROAD_SLACK_M
+    near = dx * dx + dy * dy <= reach * reach
+    near[:, :n] &= np.arange(n)[:, None] < np.arange(n)[None, :]  # vehicle pairs once, i < j
     ii, jj = np.nonzero(near)
-    if not len(ii):
-        return ii, jj
-    hit = paired_boxes_overlap(corners_a[ii], corners_b[jj])
-    return ii[hit], jj[hit]
+    if len(ii):
+        others = corners
+        if vrus is not None and (jj >= n).any():
+            others = np.concatenate([corners, box_corners(vxy, vh, vsize[:, 0], vsize[:, 1])])
+        hit = paired_boxes_overlap(corners[ii], others[jj])
+        ii, jj = ii[hit], jj[hit]
+    veh = jj < n
+    struck = striking = e
+    if vrus is not None:
+        struck, striking = np.unique(jj[~veh] - n), np.unique(ii[~veh])
+    return Contacts(list(zip(ii[veh].tolist(), jj[veh].tolist())), into, struck, striking)
 
 
 def occluder_hits(corners: np.ndarray, polygons: list[np.ndarray], poly_bounds: np.ndarray) -> np.ndarray:
@@ -73,7 +75,9 @@ def occluder_hits(corners: np.ndarray, polygons: list[np.ndarray], poly_bounds: 
     out = np.zeros(len(corners), dtype=bool)
     if not len(corners) or not polygons:
         return out
-    lo, hi = corners.min(axis=1), corners.max(axis=1)  # (N, 2)
+    c = corners
+    lo = np.minimum(np.minimum(c[:, 0], c[:, 1]), np.minimum(c[:, 2], c[:, 3]))  # (N, 2): not .min(axis=1),
+    hi = np.maximum(np.maximum(c[:, 0], c[:, 1]), np.maximum(c[:, 2], c[:, 3]))  # slow on a length-4 axis
     near = ((lo[:, None, 0] <= poly_bounds[None, :, 2]) & (hi[:, None, 0] >= poly_bounds[None, :, 0])
             & (lo[:, None, 1] <= poly_bounds[None, :, 3]) & (hi[:, None, 1] >= poly_bounds[None, :, 1]))  # (N, O)
     for o in np.flatnonzero(near.any(axis=0)):

@@ -12,7 +12,6 @@ import numpy as np
 
 from coopdrive.sim.collisions import frame_contacts
 from coopdrive.sim.ego import EgoVehicle
-from coopdrive.sim.frames import hw_to_world_heading
 
 
 def resolve_contacts(world, before: list[np.ndarray]) -> None:
@@ -21,10 +20,9 @@ def resolve_contacts(world, before: list[np.ndarray]) -> None:
     vs = world.road.vehicles
     if not vs:
         return
-    xy, _ = world.vehicle_kinematics()
-    heading = hw_to_world_heading(np.array([v.heading for v in vs]))
-    size = np.array([(v.LENGTH, v.WIDTH) for v in vs])
-    contacts = frame_contacts(xy, heading, size, world.occluder_geometry, world.vrus.state() if len(world.vrus) else None)
+    va = world._vehicle_arrays()
+    contacts = frame_contacts(va.xy, va.heading, va.size[:, :2], world.occluder_geometry,
+                              world.vrus.state() if len(world.vrus) else None)
     for i, j in contacts.vehicle_pairs:
         crash(world, vs[i], "vehicle")
         crash(world, vs[j], "vehicle")

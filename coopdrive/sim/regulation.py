@@ -115,7 +115,6 @@ class TrafficRegulation:
         first = len(world.egos)  # road.vehicles = egos, then traffic
         e_xy, e_head = va.xy[:first], va.heading[:first]
         e_slow = va.speed[:first] < STANDING_MPS
-        e_box = box_corners(e_xy, e_head, va.size[:first, 0], va.size[:first, 1])
         heading = va.heading[first:]
         speed = np.maximum(va.speed[first:], 0.0)  # (T,)
         length, width = va.size[first:, 0], va.size[first:, 1]
@@ -127,6 +126,7 @@ class TrafficRegulation:
         if not rows:
             return
         near = [world.traffic[k] for k in rows]
+        e_box = box_corners(e_xy, e_head, va.size[:first, 0], va.size[:first, 1])
         gaps = rules.distances_to_standing(RouteSet([v.itinerary for v in near]),
                                            np.array([v.route_progress for v in near]), speed[rows], length[rows],
                                            width[rows], e_box, watched[rows])

@@ -213,7 +213,8 @@ def distances_to_standing(routes: RouteSet, progress: np.ndarray, speed: np.ndar
     pts, hd = routes.pose_at(progress[:, None] + ds)  # (K, m, 2)
     own = box_corners(pts.reshape(-1, 2), hd.reshape(-1), np.repeat(length + 2 * BLOCK_MARGIN_M, m),
                       np.repeat(width + 2 * WATCH_SIDE_M, m)).reshape(k, m, 1, 4, 2)
-    hit = paired_boxes_overlap(*np.broadcast_arrays(own, boxes[None, None]))  # (K, m, E)
+    shape = (k, m, len(boxes), 4, 2)
+    hit = paired_boxes_overlap(np.broadcast_to(own, shape), np.broadcast_to(boxes, shape))  # (K, m, E)
     hit = (hit & watched[:, None, :]).any(axis=2) & within[:, :m]  # (K, m)
     first = np.maximum(np.argmax(hit, axis=1) - 1, 0)
     return np.where(hit.any(axis=1), ds[first], np.inf)

@@ -49,6 +49,11 @@ class Phase(enum.IntEnum):
     STRUCK = 4
 
 
+# the phases as plain ints for the per-frame arrays: an IntEnum member lookup is a Python
+# call, and a frame compares phases a dozen times
+APPROACH, WAIT, CROSS, LEAVE, STRUCK = (int(p) for p in Phase)
+
+
 _FIELDS = ("uid", "cls", "tpl", "s", "s_end", "speed", "phase", "wait_left", "hurry", "dart", "struck_s", "held")
 
 
@@ -90,16 +95,28 @@ class VruPopulation:
         self.held = np.zeros(0, dtype=bool)  # a vehicle's box stood in its way at the last step
 
         self._derived = None
+        self._rows = None
 
     def __len__(self) -> int:
         return int(self.uid.shape[0])
+
+    def _per_row(self) -> dict[str, np.ndarray]:
+        """Each VRU's template data and size, (N, ...) arrays gathered once per change of
+        the population (not of its motion): kerb, far kerb, crosswalk, path length [m],
+        sizes (N, 3) [m] and the reach of :meth:`_into_vehicle` [m]."""
+        if self._rows is None:
+            sizes = self.sizes()
+            self._rows = dict(kerb=self.tpl_kerb[self.tpl], far=self.tpl_far[self.tpl], cw=self.tpl_cw[self.tpl],
+                              length=self.tpl_len[self.tpl], sizes=sizes,
+                              reach=0.5 * sizes[:, :2].max(axis=1) + VEHICLE_CLEARANCE_M)
+        return self._rows
 
     def state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Positions (N, 2) [m], headings (N,) [rad], speeds (N,) [m/s] and sizes (N, 3) [m]
         (length, width, height) now; computed once per change."""
         if self._derived is None:
             xy, h = self.pose_at(self.s)
-            self._derived = (xy, h, self.current_speed(), self.sizes())
+            self._derived = (xy, h, self.current_speed(), self._per_row()["sizes"].copy())
         return self._derived
 
     def reset(self, rng: np.random.Generator, new_uid: Callable[[], int]) -> None:
@@ -154,25 +171,24 @@ class VruPopulation:
         for name in _FIELDS:
             arr = getattr(self, name)
             setattr(self, name, np.concatenate([arr, np.array([row[name]], dtype=arr.dtype)]))
-        self._derived = None
+        self._derived = self._rows = None
 
     def _keep(self, mask: np.ndarray) -> None:
         for name in _FIELDS:
             setattr(self, name, getattr(self, name)[mask])
-        self._derived = None
+        self._derived = self._rows = None
 
     # ------------------------------------------------------------------ geometry
     def pose_at(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Positions (N, ..., 2) and headings (N, ...) [rad] at arc lengths ``s`` (N, ...) [m]
         of each VRU's own template path (its pose now, or predicted ones), clamped to its ends."""
-        pts = self.tpl_points[self.tpl]  # (N, M, 2)
         s = np.asarray(s, dtype=np.float64)
         lead = (-1,) + (1,) * (s.ndim - 1)  # broadcast each VRU's row over the trailing axes of s
-        u = np.clip(s / self.tpl_len[self.tpl].reshape(lead), 0.0, 1.0) * (SAMPLES - 1)
+        u = np.clip(s / self._per_row()["length"].reshape(lead), 0.0, 1.0) * (SAMPLES - 1)
         k = np.minimum(u.astype(np.int64), SAMPLES - 2)
         f = (u - k)[..., None]
-        rows = np.arange(len(k)).reshape(lead)
-        a, b = pts[rows, k], pts[rows, k + 1]
+        tpl = self.tpl.reshape(lead)
+        a, b = self.tpl_points[tpl, k], self.tpl_points[tpl, k + 1]
         d = b - a
         return a + f * d, np.arctan2(d[..., 1], d[..., 0])
 
@@ -183,8 +199,8 @@ class VruPopulation:
     def walking_speed(self) -> np.ndarray:
         """(N,) [m/s] the pace each would walk at now with nothing in its way (0 while it
         waits at the kerb or lies struck)."""
-        moving = (self.phase == Phase.APPROACH) | (self.phase == Phase.CROSS) | (self.phase == Phase.LEAVE)
-        factor = np.where((self.phase == Phase.CROSS) & self.hurry, self.config.hurry_factor, 1.0)
+        moving = (self.phase == APPROACH) | (self.phase == CROSS) | (self.phase == LEAVE)
+        factor = np.where((self.phase == CROSS) & self.hurry, self.config.hurry_factor, 1.0)
         return np.where(moving, self.speed * factor, 0.0)
 
     def current_speed(self) -> np.ndarray:
@@ -203,8 +219,8 @@ class VruPopulation:
         ready = np.zeros(self.n_crosswalks, dtype=bool)
         if len(self):
             cw = self.tpl_cw[self.tpl]
-            crossing = self.phase == Phase.CROSS
-            waiting = (self.phase == Phase.WAIT) & (self.wait_left < READY_S)
+            crossing = self.phase == CROSS
+            waiting = (self.phase == WAIT) & (self.wait_left < READY_S)
             on[cw[crossing]] = True
             ready[cw[waiting]] = True
         return on, ready
@@ -227,18 +243,19 @@ class VruPopulation:
                 speed = np.where(self.held, 0.0, speed)
             self.s = self.s + speed * dt
             ph = self.phase
-            arrive = (ph == Phase.APPROACH) & (self.s >= self.tpl_kerb[self.tpl])
-            self.s = np.where(arrive, self.tpl_kerb[self.tpl], self.s)
-            ph = np.where(arrive, np.where(self.dart, Phase.CROSS, Phase.WAIT), ph)
-            self.wait_left = np.where(ph == Phase.WAIT, self.wait_left - dt, self.wait_left)
-            ready = (ph == Phase.WAIT) & (self.wait_left <= 0)
+            rows = self._per_row()
+            arrive = (ph == APPROACH) & (self.s >= rows["kerb"])
+            self.s = np.where(arrive, rows["kerb"], self.s)
+            ph = np.where(arrive, np.where(self.dart, CROSS, WAIT), ph)
+            self.wait_left = np.where(ph == WAIT, self.wait_left - dt, self.wait_left)
+            ready = (ph == WAIT) & (self.wait_left <= 0)
             if ready.any():
                 gap_ok = self._gaps(crosswalk_centers, vehicle_xy, vehicle_vel)
-                ready &= gap_ok[self.tpl_cw[self.tpl]]
-            ph = np.where(ready, Phase.CROSS, ph)
-            ph = np.where((ph == Phase.CROSS) & (self.s >= self.tpl_far[self.tpl]), Phase.LEAVE, ph)
+                ready &= gap_ok[rows["cw"]]
+            ph = np.where(ready, CROSS, ph)
+            ph = np.where((ph == CROSS) & (self.s >= rows["far"]), LEAVE, ph)
             self.phase = ph.astype(np.int8)
-            self.struck_s = np.where(self.phase == Phase.STRUCK, self.struck_s + dt, self.struck_s)
+            self.struck_s = np.where(self.phase == STRUCK, self.struck_s + dt, self.struck_s)
             done = (self.s >= self.s_end) | (self.struck_s >= STRUCK_CLEAR_S)
             if done.any():
                 self._keep(~done)
@@ -251,17 +268,15 @@ class VruPopulation:
         """(N,) bool: moving to ``s_next`` would take a VRU deeper into some vehicle's box
         grown by its own half-size and ``VEHICLE_CLEARANCE_M`` (moving out stays allowed,
         so one a vehicle has come up to is not held there)."""
-        reach = 0.5 * self.sizes()[:, :2].max(axis=1) + VEHICLE_CLEARANCE_M  # (N,)
+        reach = self._per_row()["reach"]  # (N,)
         c, s = np.cos(heading), np.sin(heading)
-
-        def depth(p: np.ndarray) -> np.ndarray:  # (N, V) > 0 inside the grown box
-            rel = p[:, None, :] - xy[None, :, :]
-            along = np.abs(rel[..., 0] * c + rel[..., 1] * s)
-            across = np.abs(-rel[..., 0] * s + rel[..., 1] * c)
-            return np.minimum(0.5 * size[None, :, 0] - along, 0.5 * size[None, :, 1] - across) + reach[:, None]
-
-        xy_now_next = self.pose_at(np.stack([self.s, s_next], axis=1))[0]  # (N, 2 instants, 2): one call
-        now, nxt = depth(xy_now_next[:, 0]), depth(xy_now_next[:, 1])
+        p = self.pose_at(np.stack([self.s, s_next], axis=1))[0]  # (N, 2, 2): now and next, one call
+        rel = p[:, :, None, :] - xy[None, None, :, :]  # (N, 2, V, 2)
+        along = np.abs(rel[..., 0] * c + rel[..., 1] * s)
+        across = np.abs(-rel[..., 0] * s + rel[..., 1] * c)
+        # (N, 2, V) > 0 inside the grown box
+        depth = np.minimum(0.5 * size[:, 0] - along, 0.5 * size[:, 1] - across) + reach[:, None, None]
+        now, nxt = depth[:, 0], depth[:, 1]
         return ((nxt > 0) & (nxt > now + 1e-9)).any(axis=1)
 
     def _gaps(self, centers: np.ndarray, xy: np.ndarray, vel: np.ndarray) -> np.ndarray:
