@@ -56,9 +56,10 @@ class PolylineSet:
     Built once from a sequence of (points (P, 2), arclength (P,)) pairs, each with at
     least 2 points and its arc length from its own first point; :meth:`pose_at` then
     takes per row the polyline to follow. The segment of each arc length is found once
-    over all of them, on keys shifted by a power of two per polyline; rounding can move
-    a key by a sample near a tie, which exact comparisons on the polyline's own arc
-    lengths undo. Values then follow ``np.interp``'s own formula.
+    over all of them, on keys shifted by a multiple of a power of two per polyline (more
+    than its length apart, so a search never leaves the row's polyline); rounding can
+    merge a sample's key with a later arc length's, which exact comparisons on the
+    polyline's own arc lengths undo. Values then follow ``np.interp``'s own formula.
     """
 
     def __init__(self, polylines):
@@ -85,14 +86,14 @@ class PolylineSet:
         lo = self.starts[rows].reshape(lead)  # index of each row's first point
         hi = (self.starts[rows + 1] - 1).reshape(lead)  # and of its last
         s = np.clip(s, arc[lo], arc[hi])
+        # shifting is monotone, so every sample at or before s is counted: j is never too
+        # small; a later sample rounded onto the same key as s makes it too large
         j = np.searchsorted(self.keys, s + (rows * self.span).reshape(lead), side="right") - 1
-        j = np.clip(j, lo, hi)
         while True:  # exact: the last sample of the row's own polyline with arclength <= s
-            down = (j > lo) & (arc[j] > s)
-            up = (j < hi) & (arc[np.minimum(j + 1, hi)] <= s)
-            if not (down.any() or up.any()):
+            down = arc[j] > s  # never at lo, where arclength <= s after the clip
+            if not down.any():
                 break
-            j = j - down + up
+            j = j - down
         k = np.minimum(j, hi - 1)  # the segment a pose lies on (the last one at the end)
         x0, x1 = arc[k], arc[k + 1]
         p0, p1 = pts[k], pts[k + 1]  # (N, ..., 2)

@@ -33,6 +33,11 @@ PURSUIT_ITERATIONS = 4  # fixed-point iterations for the slip angle
 END_HOLD_M = 1.5  # [m] closer than this to the plan's end the steering angle is held
 
 
+def _clip(x: float, lo: float, hi: float) -> float:
+    """``float(np.clip(x, lo, hi))`` of one number (x not NaN), without numpy's call overhead."""
+    return float(min(max(x, lo), hi))
+
+
 class PlanFollower:
     """Follows the latest plan of one ego vehicle."""
 
@@ -86,9 +91,10 @@ class PlanFollower:
             return self._steer(pose_xy, heading, speed, s_cur), self._brake(speed)
         v_cmd = max(v_ref + c.kp_position_s * (s_ref - s_cur), 0.0)
         err = v_cmd - speed
-        self.integral = float(np.clip(self.integral + err * FRAME_DT_S, -INTEGRAL_LIMIT_MPS, INTEGRAL_LIMIT_MPS))
+        # scalar clips as min/max: the same values as np.clip, without its per-call cost
+        self.integral = _clip(self.integral + err * FRAME_DT_S, -INTEGRAL_LIMIT_MPS, INTEGRAL_LIMIT_MPS)
         accel = a_ff + c.kp_speed * err + c.ki_speed * self.integral
-        accel = float(np.clip(accel, -c.max_decel, c.max_accel))
+        accel = _clip(accel, -c.max_decel, c.max_accel)
         accel = max(accel, -speed / FRAME_DT_S)  # never reverse
         return self._steer(pose_xy, heading, speed, s_cur), accel
 
@@ -117,8 +123,8 @@ class PlanFollower:
         alpha = float(wrap_angle(np.arctan2(d[1], d[0]) - heading))
         beta = self.beta
         for _ in range(PURSUIT_ITERATIONS):
-            sin_b = np.clip(self.wheelbase_m / dist * np.sin(alpha - beta), -0.95, 0.95)
+            sin_b = _clip(self.wheelbase_m / dist * np.sin(alpha - beta), -0.95, 0.95)
             beta = 0.5 * beta + 0.5 * float(np.arcsin(sin_b))
-        delta = float(np.clip(np.arctan(2.0 * np.tan(beta)), -self.max_steering, self.max_steering))
+        delta = _clip(np.arctan(2.0 * np.tan(beta)), -self.max_steering, self.max_steering)
         self.beta = float(np.arctan(0.5 * np.tan(delta)))
         return delta

@@ -141,36 +141,56 @@ class Route:
         return out
 
 
+class _RoutePack:
+    """Every route posed through a :class:`RouteSet` so far, concatenated once: its
+    polylines and curve-speed tables, and each route's index. A frame's vehicles drive
+    the same few routes of a layout, so the pack is rebuilt only when a route is new to
+    it; it holds the routes it packs (their ids stay unique) and starts afresh past
+    ``MAX_ROUTES``."""
+
+    MAX_ROUTES = 512
+
+    def __init__(self):
+        self.routes: list[Route] = []
+        self.index: dict[int, int] = {}  # id(route) -> its row in the pack
+        self._build()
+
+    def add(self, routes) -> None:
+        if len(self.routes) + len(routes) > self.MAX_ROUTES:
+            self.routes, self.index = [], {}
+        for r in routes:
+            if id(r) not in self.index:
+                self.index[id(r)] = len(self.routes)
+                self.routes.append(r)
+        self._build()
+
+    def _build(self) -> None:
+        self.polylines = PolylineSet([(r.points, r.arclength) for r in self.routes])
+        tables = [r.curve_speed_array for r in self.routes]
+        sizes = np.array([len(t) for t in tables], dtype=np.int64)
+        self.table = np.concatenate(tables) if tables else np.zeros(0)  # every route's curve_speed_table
+        self.table_start = np.cumsum(sizes) - sizes  # (Q,) where each one starts in `table`
+        self.table_last = sizes - 1  # (Q,) its last entry
+
+
+_PACK = _RoutePack()
+
+
 class RouteSet:
     """The routes of many vehicles, one row each (vehicles may share a route): their poses
     and bend-slowed predictions in one numpy call per query instead of one per vehicle,
     equal bit for bit to :meth:`Route.pose_at` and :meth:`Route.slowed_for_bends`."""
 
-    # (route ids) -> (the routes, their PolylineSet, curve-speed tables, table starts, sizes):
-    # a frame's vehicles drive the same few routes, so the concatenation is built once
-    _packed: dict = {}
-
     def __init__(self, routes):
-        index: dict[int, int] = {}
-        unique: list[Route] = []
-        rows = []
-        for r in routes:
-            if id(r) not in index:
-                index[id(r)] = len(unique)
-                unique.append(r)
-            rows.append(index[id(r)])
-        self.rows = np.array(rows, dtype=np.int64)  # (N,) index of each row's route in `unique`
-        key = tuple(index)
-        if key not in self._packed:
-            if len(self._packed) >= 256:  # bounded; the routes it holds keep their ids unique
-                self._packed.clear()
-            tables = [r.curve_speed_array for r in unique]
-            sizes = np.array([len(t) for t in tables], dtype=np.int64)
-            self._packed[key] = (unique, PolylineSet([(r.points, r.arclength) for r in unique]),
-                                 np.concatenate(tables) if tables else np.zeros(0), np.cumsum(sizes) - sizes, sizes)
-        _, self.polylines, self.table, starts, sizes = self._packed[key]
-        self.table_start = starts[self.rows]  # (N,) where each row's curve_speed_table starts in `table`
-        self.table_last = sizes[self.rows] - 1  # (N,) its last entry
+        routes = list(routes)
+        index = _PACK.index
+        if any(id(r) not in index for r in routes):
+            _PACK.add(routes)
+            index = _PACK.index
+        self.rows = np.array([index[id(r)] for r in routes], dtype=np.int64)  # (N,) each row's route in the pack
+        self.polylines, self.table = _PACK.polylines, _PACK.table
+        self.table_start = _PACK.table_start[self.rows]  # (N,) where each row's curve_speed_table starts
+        self.table_last = _PACK.table_last[self.rows]  # (N,) its last entry
 
     def __len__(self) -> int:
         return len(self.rows)
