@@ -32,15 +32,15 @@ def frame_contacts(xy: np.ndarray, heading: np.ndarray, size: np.ndarray,
                    occluders: tuple[list[np.ndarray], np.ndarray], vrus) -> Contacts:
     """All contacts of vehicles at world positions ``xy`` (V, 2) [m], headings (V,) [rad]
     and (length, width) ``size`` (V, 2) [m] with each other, with the occluders
-    (polygons and their bounds) and with VRUs (``VruPopulation.state()`` or None).
+    (polygons and their (O, 4) bounds x_min, y_min, x_max, y_max [m]) and with VRUs
+    (``VruPopulation.state()`` or None).
 
-    One bounding-circle filter over every (vehicle, vehicle or VRU) pair, then one exact
-    separating-axis test of the few candidates, both kinds together."""
+    Bounding circles first: over every (vehicle, vehicle or VRU) pair at once, and
+    against the occluders' bounds; only the few candidates get the exact
+    separating-axis test, and box corners are computed only when there are any (most
+    frames have none)."""
     n = len(xy)
-    corners = box_corners(xy, heading, size[:, 0], size[:, 1])
     radius = 0.5 * np.hypot(size[:, 0], size[:, 1])
-    into = np.flatnonzero(occluder_hits(corners, *occluders))
-    e = np.zeros(0, dtype=np.int64)
     if vrus is not None:
         vxy, vh, _, vsize = vrus
         o_xy = np.concatenate([xy, vxy])  # (V + M, 2) the others: vehicles, then VRUs
@@ -53,6 +53,20 @@ def frame_contacts(xy: np.ndarray, heading: np.ndarray, size: np.ndarray,
     near = dx * dx + dy * dy <= reach * reach
     near[:, :n] &= np.arange(n)[:, None] < np.arange(n)[None, :]  # vehicle pairs once, i < j
     ii, jj = np.nonzero(near)
+    polygons, bounds = occluders
+    at_occluder = np.zeros((n, 0), dtype=bool)
+    if polygons:
+        lo, hi = xy - (radius + BROAD_SLACK_M)[:, None], xy + (radius + BROAD_SLACK_M)[:, None]  # (V, 2)
+        at_occluder = ((lo[:, None, 0] <= bounds[None, :, 2]) & (hi[:, None, 0] >= bounds[None, :, 0])
+                       & (lo[:, None, 1] <= bounds[None, :, 3]) & (hi[:, None, 1] >= bounds[None, :, 1]))  # (V, O)
+    into = np.zeros(n, dtype=bool)
+    e = np.zeros(0, dtype=np.int64)
+    if not len(ii) and not at_occluder.any():
+        return Contacts([], e, e, e)
+    corners = box_corners(xy, heading, size[:, 0], size[:, 1])
+    for o in np.flatnonzero(at_occluder.any(axis=0)):
+        rows = np.flatnonzero(at_occluder[:, o])
+        into[rows] |= convex_overlap(corners[rows], polygons[o][None])
     if len(ii):
         others = corners
         if vrus is not None and (jj >= n).any():
@@ -61,26 +75,6 @@ def frame_contacts(xy: np.ndarray, heading: np.ndarray, size: np.ndarray,
         ii, jj = ii[hit], jj[hit]
     veh = jj < n
     struck = striking = e
-    if vrus is not None:
+    if vrus is not None and not veh.all():
         struck, striking = np.unique(jj[~veh] - n), np.unique(ii[~veh])
-    return Contacts(list(zip(ii[veh].tolist(), jj[veh].tolist())), into, struck, striking)
-
-
-def occluder_hits(corners: np.ndarray, polygons: list[np.ndarray], poly_bounds: np.ndarray) -> np.ndarray:
-    """(N,) bool: box i (N, 4, 2) overlaps at least one occluder polygon.
-
-    ``poly_bounds`` (O, 4) are the polygons' (x_min, y_min, x_max, y_max) [m]; boxes
-    whose bounds miss them are rejected before the exact test.
-    """
-    out = np.zeros(len(corners), dtype=bool)
-    if not len(corners) or not polygons:
-        return out
-    c = corners
-    lo = np.minimum(np.minimum(c[:, 0], c[:, 1]), np.minimum(c[:, 2], c[:, 3]))  # (N, 2): not .min(axis=1),
-    hi = np.maximum(np.maximum(c[:, 0], c[:, 1]), np.maximum(c[:, 2], c[:, 3]))  # slow on a length-4 axis
-    near = ((lo[:, None, 0] <= poly_bounds[None, :, 2]) & (hi[:, None, 0] >= poly_bounds[None, :, 0])
-            & (lo[:, None, 1] <= poly_bounds[None, :, 3]) & (hi[:, None, 1] >= poly_bounds[None, :, 1]))  # (N, O)
-    for o in np.flatnonzero(near.any(axis=0)):
-        rows = np.flatnonzero(near[:, o])
-        out[rows] |= convex_overlap(corners[rows], polygons[o][None])
-    return out
+    return Contacts(list(zip(ii[veh].tolist(), jj[veh].tolist())), np.flatnonzero(into), struck, striking)

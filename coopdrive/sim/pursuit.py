@@ -21,6 +21,8 @@ segment, corrected by the along-track position error, through a PI loop.
 
 from __future__ import annotations
 
+from bisect import bisect_right
+
 import numpy as np
 
 from coopdrive.conventions import FRAME_DT_S, PLAN_DT_S, PLAN_STEPS
@@ -31,6 +33,26 @@ from coopdrive.geometry import (displacements_to_waypoints, frame_to_world, poly
 INTEGRAL_LIMIT_MPS = 3.0  # [m/s] anti-windup bound of the speed integral
 PURSUIT_ITERATIONS = 4  # fixed-point iterations for the slip angle
 END_HOLD_M = 1.5  # [m] closer than this to the plan's end the steering angle is held
+
+
+def interp_scalar(x: float, xp: list[float], fp: list[float]) -> float:
+    """``float(np.interp(x, xp, fp))`` of one number, bit for bit, on Python lists (``xp``
+    non-decreasing): numpy's own search and formula without its per-call cost (the
+    follower interpolates six times a frame)."""
+    if x < xp[0]:
+        return float(fp[0])
+    j = bisect_right(xp, x) - 1  # np.interp's search: the last xp[j] <= x
+    if j >= len(xp) - 1:
+        return float(fp[-1])
+    if xp[j] == x:
+        return float(fp[j])
+    slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])
+    out = slope * (x - xp[j]) + fp[j]
+    if out != out:  # NaN: numpy retries from the segment's other end
+        out = slope * (x - xp[j + 1]) + fp[j + 1]
+        if out != out and fp[j] == fp[j + 1]:
+            out = fp[j]
+    return float(out)
 
 
 def _clip(x: float, lo: float, hi: float) -> float:
@@ -53,6 +75,8 @@ class PlanFollower:
         self.path_t = np.arange(PLAN_STEPS + 1) * PLAN_DT_S  # (7,) [s] time of each point
         self.seg_mid_t = self.path_t[:-1] + PLAN_DT_S / 2  # (6,) [s] segment midpoints
         self.seg_v = np.zeros(PLAN_STEPS)  # (6,) [m/s]
+        self._t, self._mid_t = self.path_t.tolist(), self.seg_mid_t.tolist()  # as lists, for interp_scalar
+        self._s = self._x = self._y = self._v = None
         self.plan_time_s = 0.0
         self.integral = 0.0
         self.beta = 0.0
@@ -67,6 +91,8 @@ class PlanFollower:
         self.path = frame_to_world(local, np.asarray(pose_xy, dtype=np.float64), float(heading))
         self.path_s = polyline_arclength(self.path)
         self.seg_v = np.diff(self.path_s) / PLAN_DT_S  # (6,) [m/s] speed of each segment
+        self._s, self._x, self._y = self.path_s.tolist(), self.path[:, 0].tolist(), self.path[:, 1].tolist()
+        self._v = self.seg_v.tolist()
         self.plan_time_s = float(time_s)
 
     def control(self, pose_xy: np.ndarray, heading: float, speed: float, time_s: float) -> tuple[float, float]:
@@ -79,11 +105,11 @@ class PlanFollower:
         s_cur = float(project_on_polyline(np.asarray(pose_xy, dtype=np.float64), self.path, self.path_s)[0])
         # where the plan is now, and its speed over the coming frame (the segment speed,
         # interpolated between segment midpoints so that speed changes are gradual)
-        s_ref = float(np.interp(tau, self.path_t, self.path_s))
+        s_ref = interp_scalar(tau, self._t, self._s)
         if tau < self.path_t[-1]:
-            v_now = float(np.interp(tau + FRAME_DT_S / 2, self.seg_mid_t, self.seg_v))
-            v_ref = float(np.interp(tau + FRAME_DT_S, self.seg_mid_t, self.seg_v))
-            a_ff = (float(np.interp(tau + 1.5 * FRAME_DT_S, self.seg_mid_t, self.seg_v)) - v_now) / FRAME_DT_S
+            v_now = interp_scalar(tau + FRAME_DT_S / 2, self._mid_t, self._v)
+            v_ref = interp_scalar(tau + FRAME_DT_S, self._mid_t, self._v)
+            a_ff = (interp_scalar(tau + 1.5 * FRAME_DT_S, self._mid_t, self._v) - v_now) / FRAME_DT_S
         else:
             v_ref = a_ff = 0.0
         if total - s_cur < 0.05 or (v_ref < c.stop_speed_mps and s_ref - s_cur < 0.3):
@@ -103,7 +129,7 @@ class PlanFollower:
         return float(max(-self.config.max_decel, -max(speed, 0.0) / FRAME_DT_S))
 
     def _point_at(self, s: float) -> np.ndarray:
-        return np.array([np.interp(s, self.path_s, self.path[:, 0]), np.interp(s, self.path_s, self.path[:, 1])])
+        return np.array([interp_scalar(s, self._s, self._x), interp_scalar(s, self._s, self._y)])
 
     def _steer(self, pose_xy: np.ndarray, heading: float, speed: float, s_cur: float) -> float:
         c = self.config

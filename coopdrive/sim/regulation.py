@@ -72,17 +72,18 @@ class TrafficRegulation:
         vs = world.road.vehicles
         if not vs:
             return
-        front = np.array([v.route_progress + v.LENGTH / 2 for v in vs])
+        state = np.array([(v.route_progress, v.LENGTH, v.yield_stop_s, v.stop_hard) for v in vs], dtype=np.float64)
+        front = state[:, 0] + state[:, 1] / 2
         if world.layout.crosswalks and world.scenario.traffic.crosswalk_yield:
             on, ready = world.vrus.crosswalk_state()
             cw = rules.crosswalk_gaps(front, world._vehicle_arrays().speed, self._crosswalk_intervals(), on, ready)
         else:
             cw = np.full(len(vs), np.inf)
-        y = np.array([v.yield_stop_s for v in vs]) - front
+        y = state[:, 2] - front
         # past its stop point it is in the conflict already: clear the junction rather
         # than park in the crossing path (slow or not); a hard stop (someone standing
         # in its way) is never skipped
-        committed = (y < -rules.PAST_STOP_M) & ~np.array([v.stop_hard for v in vs], dtype=bool)
+        committed = (y < -rules.PAST_STOP_M) & (state[:, 3] == 0.0)
         yield_gap = np.where(committed, np.inf, np.maximum(y, 0.0))
         stop_gap = np.minimum(cw, yield_gap)
         for v, g, yg, sg in zip(vs, cw.tolist(), yield_gap.tolist(), stop_gap.tolist()):

@@ -140,7 +140,11 @@ def right_of_way(routes, progress: np.ndarray, speed: np.ndarray, position: np.n
     # a stop point behind the bumper cannot be kept without parking in the conflict
     can_stop = (gap > -PAST_STOP_M) & (speed[a] ** 2 <= 2 * MAX_YIELD_DECEL * np.maximum(gap, 0.0) + 1e-9)  # (2P,)
     # does b stand in a's way: b stopped and a's predicted path meets b's box as it stands
-    blocks = stopped[b] & paired_boxes_overlap(big[a].reshape(-1, 4, 2), np.repeat(now[b], t, axis=0)).reshape(-1, t).any(1)
+    blocks = stopped[b]  # (a new array) only these directions need the box test
+    if blocks.any():
+        q = np.flatnonzero(blocks)
+        blocks[q] = paired_boxes_overlap(big[a[q]].reshape(-1, 4, 2),
+                                         np.repeat(now[b[q]], t, axis=0)).reshape(-1, t).any(1)
     s_block = np.full(len(a), np.inf)
     if blocks.any():
         s_block[blocks] = _block_points(routes, progress, length, width, now, a[blocks], b[blocks])
@@ -211,11 +215,20 @@ def distances_to_standing(routes: RouteSet, progress: np.ndarray, speed: np.ndar
         return np.full(k, np.inf)
     ds = BLOCK_SAMPLES_M[:m]
     pts, hd = routes.pose_at(progress[:, None] + ds)  # (K, m, 2)
-    own = box_corners(pts.reshape(-1, 2), hd.reshape(-1), np.repeat(length + 2 * BLOCK_MARGIN_M, m),
-                      np.repeat(width + 2 * WATCH_SIDE_M, m)).reshape(k, m, 1, 4, 2)
-    shape = (k, m, len(boxes), 4, 2)
-    hit = paired_boxes_overlap(np.broadcast_to(own, shape), np.broadcast_to(boxes, shape))  # (K, m, E)
-    hit = (hit & watched[:, None, :]).any(axis=2) & within[:, :m]  # (K, m)
+    own_l, own_w = length + 2 * BLOCK_MARGIN_M, width + 2 * WATCH_SIDE_M  # (K,) [m]
+    # bounding circles first (box centre = midpoint of its diagonal, radius = half of it):
+    # only the few (vehicle, sample, box) triples whose circles meet get the exact test
+    b_c = 0.5 * (boxes[:, 0] + boxes[:, 2])  # (E, 2)
+    b_r = 0.5 * np.hypot(*(boxes[:, 0] - boxes[:, 2]).T)  # (E,)
+    gap = pts[:, :, None, :] - b_c  # (K, m, E, 2)
+    reach = 0.5 * np.hypot(own_l, own_w)[:, None, None] + b_r + 1e-6  # slack: rounding never drops a touch
+    near = (gap[..., 0] ** 2 + gap[..., 1] ** 2 <= reach ** 2) & watched[:, None, :] & within[:, :m, None]
+    kk, mm, ee = np.nonzero(near)
+    hit = np.zeros((k, m), dtype=bool)
+    if len(kk):
+        own = box_corners(pts[kk, mm], hd[kk, mm], own_l[kk], own_w[kk])
+        touch = paired_boxes_overlap(own, boxes[ee])
+        hit[kk[touch], mm[touch]] = True  # a sample is hit when any of its boxes touches it
     first = np.maximum(np.argmax(hit, axis=1) - 1, 0)
     return np.where(hit.any(axis=1), ds[first], np.inf)
 

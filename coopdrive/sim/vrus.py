@@ -199,7 +199,7 @@ class VruPopulation:
     def walking_speed(self) -> np.ndarray:
         """(N,) [m/s] the pace each would walk at now with nothing in its way (0 while it
         waits at the kerb or lies struck)."""
-        moving = (self.phase == APPROACH) | (self.phase == CROSS) | (self.phase == LEAVE)
+        moving = (self.phase != WAIT) & (self.phase != STRUCK)  # approaching, crossing or leaving
         factor = np.where((self.phase == CROSS) & self.hurry, self.config.hurry_factor, 1.0)
         return np.where(moving, self.speed * factor, 0.0)
 
@@ -218,7 +218,7 @@ class VruPopulation:
         on = np.zeros(self.n_crosswalks, dtype=bool)
         ready = np.zeros(self.n_crosswalks, dtype=bool)
         if len(self):
-            cw = self.tpl_cw[self.tpl]
+            cw = self._per_row()["cw"]
             crossing = self.phase == CROSS
             waiting = (self.phase == WAIT) & (self.wait_left < READY_S)
             on[cw[crossing]] = True

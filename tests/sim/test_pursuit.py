@@ -15,7 +15,7 @@ from highway_env.vehicle.kinematics import Vehicle
 from coopdrive.sim import frames
 from coopdrive.sim.config import ControllerConfig
 from coopdrive.geometry import displacements_to_waypoints, frame_to_world, polyline_arclength, project_on_polyline
-from coopdrive.sim.pursuit import PlanFollower
+from coopdrive.sim.pursuit import PlanFollower, interp_scalar
 
 WAYPOINT_TOL_M = 0.35
 LATERAL_TOL_M = 0.35
@@ -75,3 +75,13 @@ def test_bad_plan_shape_is_rejected():
     trk = PlanFollower(ControllerConfig(), wheelbase_m=5.0)
     with pytest.raises(ValueError, match=r"\(6, 2\)"):
         trk.set_plan(np.zeros((5, 2)), np.zeros(2), 0.0, 0.0)
+
+
+def test_scalar_interpolation_equals_numpy_bit_for_bit():
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        n = int(rng.integers(1, 9))
+        xp = np.sort(rng.choice([0.0, 0.5, 1.0, 1.5, 3.0], n) if rng.random() < 0.3 else rng.normal(size=n) * 3)
+        fp = rng.normal(size=n) * 10
+        for x in [*rng.normal(size=6) * 4, *xp, xp[0] - 1.0, xp[-1] + 1.0]:  # exact samples, both sides
+            assert interp_scalar(float(x), xp.tolist(), fp.tolist()) == float(np.interp(x, xp, fp))
