@@ -72,6 +72,11 @@ class PolylineSet:
         longest = max((float(a[-1]) for a in arcs), default=0.0)
         self.span = 2.0 ** np.ceil(np.log2(max(longest, 1.0) + 1.0))  # [m] key shift per polyline
         self.keys = self.arclength + np.repeat(np.arange(len(arcs)) * self.span, sizes)  # (P,) increasing
+        # (P, 2) np.interp's slope of the segment from each point to the next (unused at a
+        # polyline's last point; non-finite after a repeated point, which is never interpolated)
+        self.slope = np.zeros((len(self.arclength), 2))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            self.slope[:-1] = (self.points[1:] - self.points[:-1]) / (self.arclength[1:] - self.arclength[:-1])[:, None]
 
     def __len__(self) -> int:
         return len(self.starts) - 1
@@ -97,8 +102,8 @@ class PolylineSet:
         k = np.minimum(j, hi - 1)  # the segment a pose lies on (the last one at the end)
         x0, x1 = arc[k], arc[k + 1]
         p0, p1 = pts[k], pts[k + 1]  # (N, ..., 2)
-        with np.errstate(divide="ignore", invalid="ignore"):  # a repeated point: overwritten below
-            slope = (p1 - p0) / (x1 - x0)[..., None]
+        slope = self.slope[k]
+        with np.errstate(invalid="ignore"):  # inf * 0 after a repeated point: overwritten below
             xy = slope * (s - x0)[..., None] + p0
             bad = np.isnan(xy)
             if bad.any():  # np.interp's fallback for a non-finite slope: from the segment's other end

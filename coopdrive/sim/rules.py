@@ -209,11 +209,12 @@ def distances_to_standing(routes: RouteSet, progress: np.ndarray, speed: np.ndar
     ``boxes`` (E, 4, 2); ``watched`` (K, E) bool."""
     k = len(progress)
     reach = speed * speed / (2 * WATCH_BRAKE) + WATCH_MARGIN_M  # (K,) [m]
-    within = BLOCK_SAMPLES_M[None, :] <= reach[:, None]  # (K, M) the samples each one looks at
-    m = int(within.sum(axis=1).max(initial=0))  # BLOCK_SAMPLES_M increases: a prefix each
+    count = np.searchsorted(BLOCK_SAMPLES_M, reach, side="right")  # (K,) samples <= reach: a prefix each
+    m = int(count.max(initial=0))
     if not k or not m or not len(boxes):
         return np.full(k, np.inf)
     ds = BLOCK_SAMPLES_M[:m]
+    within = np.arange(m) < count[:, None]  # (K, m) the samples each one looks at
     pts, hd = routes.pose_at(progress[:, None] + ds)  # (K, m, 2)
     own_l, own_w = length + 2 * BLOCK_MARGIN_M, width + 2 * WATCH_SIDE_M  # (K,) [m]
     # bounding circles first (box centre = midpoint of its diagonal, radius = half of it):
@@ -222,7 +223,7 @@ def distances_to_standing(routes: RouteSet, progress: np.ndarray, speed: np.ndar
     b_r = 0.5 * np.hypot(*(boxes[:, 0] - boxes[:, 2]).T)  # (E,)
     gap = pts[:, :, None, :] - b_c  # (K, m, E, 2)
     reach = 0.5 * np.hypot(own_l, own_w)[:, None, None] + b_r + 1e-6  # slack: rounding never drops a touch
-    near = (gap[..., 0] ** 2 + gap[..., 1] ** 2 <= reach ** 2) & watched[:, None, :] & within[:, :m, None]
+    near = (gap[..., 0] ** 2 + gap[..., 1] ** 2 <= reach ** 2) & watched[:, None, :] & within[:, :, None]
     kk, mm, ee = np.nonzero(near)
     hit = np.zeros((k, m), dtype=bool)
     if len(kk):
