@@ -320,12 +320,14 @@ class World:
         size = np.concatenate([va.size, p_size])  # new arrays: a snapshot shares nothing with the world
         return Snapshot(
             time_s=round(self.time_s, 9),
-            ids=np.concatenate([va.uid, self.vrus.uid]).astype(np.int64),
-            classes=np.concatenate([np.full(n_v, ObjectClass.VEHICLE, dtype=np.int8), self.vrus.cls]).astype(np.int8),
-            position=np.concatenate([va.xy, p_xy]).astype(np.float64),
-            heading=np.concatenate([va.heading, p_h]).astype(np.float64),
+            # concatenate makes new arrays: astype only converts (copy=False), it never copies again
+            ids=np.concatenate([va.uid, self.vrus.uid]).astype(np.int64, copy=False),
+            classes=np.concatenate([np.full(n_v, ObjectClass.VEHICLE, dtype=np.int8), self.vrus.cls]
+                                   ).astype(np.int8, copy=False),
+            position=np.concatenate([va.xy, p_xy]).astype(np.float64, copy=False),
+            heading=np.concatenate([va.heading, p_h]).astype(np.float64, copy=False),
             velocity=np.concatenate([va.velocity, p_v[:, None] * np.stack([np.cos(p_h), np.sin(p_h)], -1)]
-                                    ).astype(np.float64),
+                                    ).astype(np.float64, copy=False),
             length=size[:, 0].copy(),
             width=size[:, 1].copy(),
             height=size[:, 2].copy(),
