@@ -20,7 +20,7 @@ follows the scripted route follower and the RSU sends every track (``rsu-all``);
 planning is timed apart, as highway-env's idling ego costs nothing. Printed: policy
 steps/s of each side and its ratio to the baseline (``ratio_world``, ``ratio_no_v2x``,
 ``ratio_full``, > 1 = faster), the full env's cost per step by part, the scaling with
-10, 20 and 40 vehicles at reset, and the vector env's aggregate steps/s with N = 1, 8
+10, 20 and 40 road users, and the vector env's aggregate steps/s with N = 1, 8
 and 32 worlds in one process and with 2 worker processes. Resets are timed apart.
 
     python benchmarks/env_speed.py            # 20 episodes x 40 steps per side
@@ -47,7 +47,7 @@ from tqdm import tqdm  # noqa: E402
 SAME_TRAFFIC = ("traffic.initial_vehicles=10", "traffic.spawn_probability=0.6", "world.duration_s=20",
                 "world.speed_limit_mps=10")
 SCENARIO = "intersection-occluded"
-SCALING_VEHICLES = (10, 20, 40)  # vehicles at reset in the scaling table
+SCALING_ROAD_USERS = (10, 20, 40)  # road users in the scaling table
 VECTOR_SIZES = (1, 8, 32)  # worlds per vector env
 PARTS = ("world", "rsu_sensing", "v2x", "ego_sensing", "outputs")  # the full env's step, by part
 
@@ -213,6 +213,15 @@ class Env:
         return c.summary()
 
 
+def scaled_traffic(road_users: int) -> tuple[str, ...]:
+    """Overrides that hold our scenario near ``road_users``: half vehicles (the ego one of
+    them), half pedestrians, each capped there and refilled as fast as they leave."""
+    half = road_users // 2
+    return ("world.duration_s=20", "world.speed_limit_mps=10", f"traffic.initial_vehicles={half}",
+            f"traffic.max_vehicles={half}", "traffic.spawn_probability=1.0", f"vrus.initial_pedestrians={half - 1}",
+            "vrus.initial_cyclists=0", f"vrus.max_vrus={half - 1}", "vrus.pedestrian_rate_hz=2.0")
+
+
 def straight_plans(num_envs: int) -> np.ndarray:
     """(N, 6, 2) plans of 4 m per 0.5 s straight ahead: an RL policy's cheap stand-in."""
     return np.tile(np.array([[4.0, 0.0]] * 6, dtype=np.float32), (num_envs, 1, 1))
@@ -257,7 +266,7 @@ def main(argv=None) -> int:
     parser.add_argument("--quick", action="store_true", help="fewer, shorter episodes (under a minute)")
     parser.add_argument("--episodes", type=int, default=None, help="episodes per side (default 20, quick 4)")
     parser.add_argument("--steps", type=int, default=None, help="most steps per episode (default 40, quick 20)")
-    parser.add_argument("--no-scaling", action="store_true", help="skip the 10/20/40-vehicle table")
+    parser.add_argument("--no-scaling", action="store_true", help="skip the 10/20/40 road-user table")
     parser.add_argument("--no-vector", action="store_true", help="skip the vector env")
     parser.add_argument("--json", action="store_true", help="end with one JSON object")
     args = parser.parse_args(argv)
@@ -283,16 +292,18 @@ def main(argv=None) -> int:
     scaling = []
     if not args.no_scaling:
         n_ep, n_steps = (1, 10) if args.quick else (4, 40)
-        for vehicles in SCALING_VEHICLES:
-            more = (f"traffic.initial_vehicles={vehicles}", f"traffic.max_vehicles={max(24, vehicles + 10)}")
-            pair = {"highway_env": HighwayEnv(vehicles), "full": Env(v2x=True, overrides=SAME_TRAFFIC + more)}
-            r = run_interleaved(pair, n_ep, n_steps, f"{vehicles} vehicles")
-            row = {"vehicles_at_reset": vehicles, "highway_env": r["highway_env"], "full": r["full"],
+        # highway-env gets initial_vehicle_count = the same number; its entry lanes hold
+        # fewer, so its mean vehicle count is printed beside ours
+        for users in SCALING_ROAD_USERS:
+            pair = {"highway_env": HighwayEnv(users), "full": Env(v2x=True, overrides=scaled_traffic(users))}
+            r = run_interleaved(pair, n_ep, n_steps, f"{users} road users")
+            row = {"road_users": users, "highway_env": r["highway_env"], "full": r["full"],
                    "ratio_full": r["full"]["steps_per_s"] / r["highway_env"]["steps_per_s"]}
             scaling.append(row)
-            print(f"  {vehicles:3d} vehicles at reset: full {r['full']['ms_per_step']:.2f} ms/step "
-                  f"({r['full']['mean_road_users']:.1f} road users), highway-env {r['highway_env']['ms_per_step']:.2f} "
-                  f"ms/step ({r['highway_env']['mean_road_users']:.1f} vehicles): {row['ratio_full']:.2f}x")
+            print(f"  {users:3d} road users: full env {r['full']['ms_per_step']:.2f} ms/step "
+                  f"({r['full']['mean_road_users']:.1f} on average); highway-env with {users} vehicles at reset "
+                  f"{r['highway_env']['ms_per_step']:.2f} ms/step ({r['highway_env']['mean_road_users']:.1f} "
+                  f"on average): {row['ratio_full']:.2f}x")
 
     vector = []
     if not args.no_vector:
