@@ -17,8 +17,8 @@ from coopdrive.geometry.boxes import (box_corners, box_intersection_area, box_io
                                       convex_overlap, paired_boxes_overlap, points_in_convex, polygon_area)
 from coopdrive.geometry.frames import (EPS, cross2, displacements_to_waypoints, frame_to_world, heading_to_frame, rotate,
                                        rotation, unit, waypoints_to_displacements, world_to_frame, wrap_angle)
-from coopdrive.geometry.polylines import (CURVATURE_BASE_M, STRAIGHT_MPS, Polyline, curve_speeds, interp_polyline,
-                                          polyline_arclength, project_on_polyline)
+from coopdrive.geometry.polylines import (CURVATURE_BASE_M, STRAIGHT_MPS, Polyline, PolylineSegments, curve_speeds,
+                                          interp_polyline, polyline_arclength, polyline_segments, project_on_polyline)
 from coopdrive.geometry.segments import (points_in_polygon, polygon_edges, ray_hits, segment_hits,
                                          segments_intersect)
 
@@ -27,7 +27,7 @@ __all__ = [
     "paired_boxes_overlap", "points_in_convex", "polygon_area",
     "cross2", "displacements_to_waypoints", "frame_to_world", "heading_to_frame", "rotate", "rotation", "unit",
     "waypoints_to_displacements", "world_to_frame", "wrap_angle",
-    "CURVATURE_BASE_M", "STRAIGHT_MPS", "Polyline", "curve_speeds", "interp_polyline", "polyline_arclength",
-    "project_on_polyline",
+    "CURVATURE_BASE_M", "STRAIGHT_MPS", "Polyline", "PolylineSegments", "curve_speeds", "interp_polyline",
+    "polyline_arclength", "polyline_segments", "project_on_polyline",
     "points_in_polygon", "polygon_edges", "ray_hits", "segment_hits", "segments_intersect",
 ]

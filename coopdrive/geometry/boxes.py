@@ -14,24 +14,33 @@ import numpy as np
 from coopdrive.geometry.frames import EPS, cross2
 
 
+# The 4 corners (front-left, rear-left, rear-right, front-right) as signed offsets from
+# the centre: +-(cos, sin) * half-length along the heading, then +-(sin, cos) * half-width
+# with the x sign flipped, since the left vector is (-sin, cos). Multiplying by +-1 is exact.
+_CORNER_FORWARD_SIGN = np.array([[1.0], [-1.0], [-1.0], [1.0]])  # (4, 1)
+_CORNER_LEFT_SIGN = np.array([[-1.0, 1.0], [-1.0, 1.0], [1.0, -1.0], [1.0, -1.0]])  # (4, 2)
+
+
 def box_corners(center: np.ndarray, heading: np.ndarray, length: np.ndarray, width: np.ndarray) -> np.ndarray:
     """(N, 4, 2) corners [m] of N boxes, counter-clockwise from the front-left.
 
     ``center`` (N, 2) [m], ``heading`` (N,) [rad], ``length`` and ``width`` (N,) [m].
     The left vector is (-sin, cos) of the heading, not the cos and sin of heading + pi/2:
-    the recorded episodes (tests/environment) depend on exactly these roundings.
+    the recorded episodes (tests/environment) depend on exactly these roundings. Each
+    corner is ``(centre + sign * forward) + sign * left``, added in that order (the signs
+    are exact), whatever the batch size: one box or a thousand cost about the same handful
+    of numpy calls, which matters because most callers pass a few boxes per frame.
     """
-    center = np.asarray(center, dtype=np.float64).reshape(-1, 2)
+    center = np.asarray(center, dtype=np.float64).reshape(-1, 1, 2)
     heading = np.asarray(heading, dtype=np.float64).reshape(-1)
-    hl = np.asarray(length, dtype=np.float64).reshape(-1) / 2
-    hw = np.asarray(width, dtype=np.float64).reshape(-1) / 2
-    c, s = np.cos(heading), np.sin(heading)
-    out = np.empty((len(center), 4, 2))
-    fx, fy, lx, ly = c * hl, s * hl, -s * hw, c * hw  # half-length forward, half-width left
-    for k, (a, b) in enumerate(((1, 1), (-1, 1), (-1, -1), (1, -1))):
-        out[:, k, 0] = center[:, 0] + a * fx + b * lx
-        out[:, k, 1] = center[:, 1] + a * fy + b * ly
-    return out
+    trig = np.empty((2, len(heading)))  # rows: cos and sin of each heading (contiguous, as np.cos(heading))
+    np.cos(heading, out=trig[0])
+    np.sin(heading, out=trig[1])
+    hl = np.asarray(length, dtype=np.float64).reshape(-1, 1) / 2
+    hw = np.asarray(width, dtype=np.float64).reshape(-1, 1) / 2
+    forward = (trig.T * hl)[:, None, :]  # (N, 1, 2): (cos, sin) * half-length
+    left = (trig[::-1].T * hw)[:, None, :]  # (N, 1, 2): (sin, cos) * half-width
+    return center + _CORNER_FORWARD_SIGN * forward + _CORNER_LEFT_SIGN * left
 
 
 def _box_axes(corners: np.ndarray) -> np.ndarray:

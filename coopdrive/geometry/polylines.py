@@ -7,6 +7,8 @@ lateral offset of the closest point) is written once, here, for all of them.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 CURVATURE_BASE_M = 4.0  # [m] arc over which a polyline's heading change gives its curvature
@@ -19,35 +21,77 @@ def polyline_arclength(points: np.ndarray) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(seg)])
 
 
-def project_on_polyline(xy: np.ndarray, points: np.ndarray, arclength: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+@dataclass(frozen=True)
+class PolylineSegments:
+    """The per-segment quantities of a polyline that every projection and pose lookup
+    needs; build once per polyline with :func:`polyline_segments` and pass them to
+    :func:`project_on_polyline` and :func:`interp_polyline` (a route is read many times
+    per frame, and these are most of a lookup's work). Arrays are (S,) or (S, 2), S = P - 1."""
+
+    start: np.ndarray  # (S, 2) [m] first point of each segment
+    delta: np.ndarray  # (S, 2) [m] end minus start
+    length2: np.ndarray  # (S,) [m^2] squared length, at least 1e-12 (no zero divisors)
+    length: np.ndarray  # (S,) [m] sqrt(length2)
+    heading: np.ndarray  # (S,) [rad] direction of each segment
+
+
+def polyline_segments(points: np.ndarray) -> PolylineSegments:
+    """The :class:`PolylineSegments` of a (P, 2) polyline, P >= 2."""
+    points = np.asarray(points, dtype=np.float64)
+    start = points[:-1]
+    delta = points[1:] - start
+    length2 = np.maximum((delta ** 2).sum(-1), 1e-12)
+    return PolylineSegments(start, delta, length2, np.sqrt(length2), np.arctan2(delta[:, 1], delta[:, 0]))
+
+
+def project_on_polyline(xy: np.ndarray, points: np.ndarray, arclength: np.ndarray,
+                        segments: PolylineSegments | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Arc length [m] of the closest point of the polyline to each of ``xy`` (..., 2),
     and the signed lateral offset [m] (positive to the left of the direction of travel);
-    both of shape ``xy.shape[:-1]`` (0-d arrays for one point)."""
+    both of shape ``xy.shape[:-1]`` (0-d arrays for one point). ``segments``: the
+    polyline's :func:`polyline_segments`, if the caller keeps them (same result, faster)."""
     xy = np.asarray(xy, dtype=np.float64)
     flat = xy.reshape(-1, 2)  # (K, 2)
-    a, b = points[:-1], points[1:]  # (S, 2)
-    ab = b - a
-    len2 = np.maximum((ab ** 2).sum(-1), 1e-12)
-    u = np.clip(((flat[:, None] - a[None]) * ab[None]).sum(-1) / len2[None], 0.0, 1.0)  # (K, S)
-    foot = a[None] + u[..., None] * ab[None]
-    d = np.hypot(*(flat[:, None] - foot).transpose(2, 0, 1))  # (K, S)
+    seg = polyline_segments(points) if segments is None else segments
+    a, ab = seg.start, seg.delta  # (S, 2)
+    rel = flat[:, None] - a  # (K, S, 2)
+    # x and y terms added explicitly (what sum(-1) over 2 values does), and maximum/minimum
+    # rather than clip: the same values, with less numpy call overhead
+    dot = rel[..., 0] * ab[:, 0] + rel[..., 1] * ab[:, 1]
+    u = np.minimum(np.maximum(dot / seg.length2, 0.0), 1.0)  # (K, S)
+    off = flat[:, None] - (a + u[..., None] * ab)  # (K, S, 2) from the foot to the point
+    d = np.hypot(off[..., 0], off[..., 1])  # (K, S)
+    if len(flat) == 1:  # one point (a vehicle on its route): scalar arithmetic, same IEEE results
+        j = int(np.argmin(d[0]))
+        rel_j, ab_j = rel[0, j], ab[j]
+        s = arclength[j] + u[0, j] * seg.length[j]
+        lateral = np.sign(ab_j[0] * rel_j[1] - ab_j[1] * rel_j[0]) * d[0, j]
+        return np.full(xy.shape[:-1], s), np.full(xy.shape[:-1], lateral)
     j = np.argmin(d, axis=1)
     rows = np.arange(len(flat))
-    s = arclength[j] + u[rows, j] * np.sqrt(len2[j])
-    cross = ab[j, 0] * (flat[:, 1] - a[j, 1]) - ab[j, 1] * (flat[:, 0] - a[j, 0])
+    s = arclength[j] + u[rows, j] * seg.length[j]
+    rel_j, ab_j = rel[rows, j], ab[j]  # (K, 2) the point from its segment's start; the segment
+    cross = ab_j[:, 0] * rel_j[:, 1] - ab_j[:, 1] * rel_j[:, 0]
     lateral = np.sign(cross) * d[rows, j]
     return s.reshape(xy.shape[:-1]), lateral.reshape(xy.shape[:-1])
 
 
-def interp_polyline(points: np.ndarray, arclength: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def interp_polyline(points: np.ndarray, arclength: np.ndarray, s: np.ndarray,
+                    segments: PolylineSegments | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Positions (..., 2) [m] and headings (...) [rad] at arc lengths ``s``, clamped to
-    the ends (a route's pose: nothing lies past its last point)."""
-    s = np.clip(np.asarray(s, dtype=np.float64), arclength[0], arclength[-1])
+    the ends (a route's pose: nothing lies past its last point). ``segments``: the
+    polyline's :func:`polyline_segments`, if the caller keeps them (same result, faster)."""
+    s = np.minimum(np.maximum(np.asarray(s, dtype=np.float64), arclength[0]), arclength[-1])
     x = np.interp(s, arclength, points[:, 0])
     y = np.interp(s, arclength, points[:, 1])
-    k = np.clip(np.searchsorted(arclength, s, side="right") - 1, 0, len(points) - 2)
+    # s >= arclength[0], so the segment index is never negative; only s at the end needs the cap
+    k = np.minimum(np.searchsorted(arclength, s, side="right") - 1, len(points) - 2)
+    xy = np.empty(s.shape + (2,))
+    xy[..., 0], xy[..., 1] = x, y
+    if segments is not None:
+        return xy, segments.heading[k]
     d = points[k + 1] - points[k]
-    return np.stack([x, y], axis=-1), np.arctan2(d[..., 1], d[..., 0])
+    return xy, np.arctan2(d[..., 1], d[..., 0])
 
 
 class Polyline:

@@ -26,8 +26,8 @@ import numpy as np
 
 from coopdrive.geometry import box_corners, unit, wrap_angle
 from coopdrive.sensors.config import RsuSensorConfig
-from coopdrive.sensors.line_of_sight import (TARGET_POINT_HEIGHT_FRAC, Walls, occluder_walls,
-                                             sample_points, vehicle_walls, visible_fraction)
+from coopdrive.sensors.line_of_sight import (N_SAMPLE_POINTS, TARGET_POINT_HEIGHT_FRAC, SightWalls, Walls,
+                                             blocked_sight_lines, occluder_walls, sample_points, vehicle_walls)
 from coopdrive.sim.truth import ObjectClass, Occluder, Snapshot
 
 # Classes a detector reports and confuses; false alarms are drawn among them with these
@@ -82,8 +82,10 @@ class RsuSensor:
         self.origin = np.asarray(config.position_m, dtype=np.float64)  # (2,) [m]
         self.facing_rad = float(np.deg2rad(config.facing_deg))
         self.half_fov_rad = float(np.deg2rad(config.fov_deg) / 2)
-        # static walls are fixed for the scenario: build them once
+        # static walls are fixed for the scenario: build them, and their terms as seen
+        # from the sensor, once
         self.static_walls = occluder_walls(occluders) if config.occluders_block else occluder_walls(())
+        self._static_sight = SightWalls.seen_from(self.static_walls, self.origin)
 
     # ------------------------------------------------------------------ deterministic parts
     def ranges(self, snapshot: Snapshot) -> np.ndarray:
@@ -93,10 +95,15 @@ class RsuSensor:
 
     def in_coverage(self, snapshot: Snapshot) -> np.ndarray:
         """(N,) bool: box centre within range and the horizontal field of view."""
+        return self._coverage(snapshot, self.ranges(snapshot))
+
+    def _coverage(self, snapshot: Snapshot, ranges: np.ndarray) -> np.ndarray:
+        in_range = ranges <= self.config.range_m
+        if self.config.fov_deg >= 360.0:  # every bearing is in view: skip the angles
+            return in_range
         d = snapshot.position - self.origin
         bearing = np.arctan2(d[:, 1], d[:, 0])
-        in_fov = np.abs(wrap_angle(bearing - self.facing_rad)) <= self.half_fov_rad + 1e-12
-        return (self.ranges(snapshot) <= self.config.range_m) & (in_fov | (self.config.fov_deg >= 360.0))
+        return in_range & (np.abs(wrap_angle(bearing - self.facing_rad)) <= self.half_fov_rad + 1e-12)
 
     def walls(self, snapshot: Snapshot) -> Walls:
         """Static occluder walls plus, if configured, this instant's vehicle boxes."""
@@ -107,18 +114,31 @@ class RsuSensor:
 
     def visible_fraction(self, snapshot: Snapshot) -> np.ndarray:
         """(N,) fraction of each road user's sample points in line of sight, 0 outside coverage."""
+        return self._visible_fraction(snapshot, self.ranges(snapshot), snapshot.corners())
+
+    def _visible_fraction(self, snapshot: Snapshot, ranges: np.ndarray, corners: np.ndarray) -> np.ndarray:
+        """:meth:`visible_fraction` given the snapshot's ranges and (N, 4, 2) box corners."""
         frac = np.zeros(len(snapshot))
-        cover = self.in_coverage(snapshot)
-        if cover.any():
-            rows = np.flatnonzero(cover)
-            walls = self.walls(snapshot)
-            # remap wall owners to the covered subset so own walls are skipped
-            remap = np.full(len(snapshot) + 1, -1, dtype=np.int64)
-            remap[rows] = np.arange(len(rows))
-            walls = Walls(walls.start, walls.end, walls.height, remap[walls.owner])
-            points = sample_points(snapshot)[rows]
-            frac[rows] = visible_fraction(self.origin, self.config.mount_height_m, points,
-                                          TARGET_POINT_HEIGHT_FRAC * snapshot.height[rows], walls)
+        rows = np.flatnonzero(self._coverage(snapshot, ranges))
+        if len(rows) == 0:
+            return frac
+        walls = self._static_sight
+        if self.config.vehicles_occlude:  # the vehicle_walls() of this instant
+            boxes = np.flatnonzero((snapshot.classes == ObjectClass.VEHICLE)
+                                   & (snapshot.height >= self.config.occluding_vehicle_min_height_m))
+            walls = SightWalls.concat(walls, SightWalls.of_boxes(corners[boxes], snapshot.height[boxes], boxes,
+                                                                 self.origin))
+        k = N_SAMPLE_POINTS
+        if len(walls) == 0:
+            frac[rows] = 1.0
+            return frac
+        # wall owners are Snapshot rows, and so are the rays' owners: a target's own
+        # walls never block its sight lines
+        blocked = blocked_sight_lines(self.origin, self.config.mount_height_m,
+                                      sample_points(snapshot, corners)[rows].reshape(-1, 2),
+                                      np.repeat(TARGET_POINT_HEIGHT_FRAC * snapshot.height[rows], k),
+                                      np.repeat(rows, k), walls)
+        frac[rows] = 1.0 - blocked.reshape(-1, k).sum(axis=1) / k
         return frac
 
     def visible(self, snapshot: Snapshot) -> np.ndarray:
@@ -127,9 +147,14 @@ class RsuSensor:
 
     def detection_probability(self, snapshot: Snapshot, visible_frac: np.ndarray | None = None) -> np.ndarray:
         """(N,) probability that each road user is detected in one scan."""
+        ranges = self.ranges(snapshot)
+        frac = (self._visible_fraction(snapshot, ranges, snapshot.corners()) if visible_frac is None
+                else visible_frac)
+        return self._detection_probability(snapshot, ranges, frac)
+
+    def _detection_probability(self, snapshot: Snapshot, ranges: np.ndarray, frac: np.ndarray) -> np.ndarray:
         c = self.config
-        frac = self.visible_fraction(snapshot) if visible_frac is None else visible_frac
-        logistic = 1.0 / (1.0 + np.exp((self.ranges(snapshot) - c.detect_half_range_m) / c.detect_falloff_m))
+        logistic = 1.0 / (1.0 + np.exp((ranges - c.detect_half_range_m) / c.detect_falloff_m))
         factor = np.asarray(c.class_detect_factor)[snapshot.classes.astype(np.int64)]
         p = c.detect_prob_max * factor * frac * logistic
         return np.where(frac >= max(c.min_visible_fraction, 1e-9), p, 0.0)
@@ -139,7 +164,9 @@ class RsuSensor:
         """The detector's output for one scan of ``snapshot``; all randomness from ``rng``."""
         c = self.config
         n = len(snapshot)
-        p = self.detection_probability(snapshot)
+        ranges = self.ranges(snapshot)  # once per scan: coverage, detection and noise all use them
+        p = self._detection_probability(snapshot, ranges,
+                                        self._visible_fraction(snapshot, ranges, snapshot.corners()))
         # draw for every row, detected or not, so one target's fate does not shift the
         # random stream of the others (common random numbers across configs)
         u_detect = rng.random(n)
@@ -153,7 +180,7 @@ class RsuSensor:
         confuse_pick = rng.integers(0, 2, size=n)
 
         rows = np.flatnonzero(u_detect < p)
-        grow = 1.0 + c.noise_growth_per_100m * self.ranges(snapshot)[rows] / 100.0
+        grow = 1.0 + c.noise_growth_per_100m * ranges[rows] / 100.0
         heading = snapshot.heading[rows]
         along, across = unit(heading), unit(heading + np.pi / 2)
         offset = (noise_pos[rows, :1] * c.position_sigma_long_m * along

@@ -18,8 +18,8 @@ from functools import cached_property
 import numpy as np
 from highway_env.road.road import RoadNetwork
 
-from coopdrive.geometry import (curve_speeds, interp_polyline, points_in_convex, polyline_arclength, project_on_polyline,
-                                wrap_angle)
+from coopdrive.geometry import (PolylineSegments, curve_speeds, interp_polyline, points_in_convex, polyline_arclength,
+                                polyline_segments, project_on_polyline, wrap_angle)
 from coopdrive.sim.frames import hw_to_world_heading, hw_to_world_xy
 
 LaneIndex = tuple[str, str, int]
@@ -101,14 +101,20 @@ class Route:
                 return float(self.lane_start_s[k] + lane_s), k
         return -1.0, -1
 
+    @cached_property
+    def segments(self) -> PolylineSegments:
+        """The centreline's per-segment lengths and headings, computed once: every
+        vehicle projects onto and reads poses from its route several times a frame."""
+        return polyline_segments(self.points)
+
     def project(self, xy: np.ndarray) -> tuple[float, float]:
         """Arc length [m] and signed lateral offset [m] (left positive) of a world point."""
-        s, lateral = project_on_polyline(np.asarray(xy, dtype=np.float64), self.points, self.arclength)
+        s, lateral = project_on_polyline(np.asarray(xy, dtype=np.float64), self.points, self.arclength, self.segments)
         return float(s), float(lateral)
 
     def pose_at(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """World positions (..., 2) [m] and headings (...) [rad] at arc lengths ``s``."""
-        return interp_polyline(self.points, self.arclength, s)
+        return interp_polyline(self.points, self.arclength, s, self.segments)
 
     @cached_property
     def curve_speed_table(self) -> list[float]:
