@@ -24,17 +24,16 @@ def polygon_edges(polygons: list[np.ndarray] | tuple[np.ndarray, ...]) -> tuple[
     return np.concatenate(starts), np.concatenate(ends), np.concatenate(owner)
 
 
-def _crossing(p0: np.ndarray, d: np.ndarray, q0: np.ndarray, q1: np.ndarray
-              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _crossing(p0: np.ndarray, d: np.ndarray, q0: np.ndarray, q1: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Where the lines p0 + t d and q0 + u (q1 - q0) cross, all pairs: ``p0`` and ``d``
-    (R or 1, 1, 2), segments ``q0``, ``q1`` (E, 2) -> (R, E) not parallel, t and u."""
+    (R or 1, 1, 2), segments ``q0``, ``q1`` (E, 2) -> (R, E) t and u, both NaN where the
+    lines are (nearly) parallel, so that every range test on them is False there."""
     q0 = np.asarray(q0, dtype=np.float64)[None]  # (1, E, 2)
     e = np.asarray(q1, dtype=np.float64)[None] - q0
     denom = cross2(d, e)  # (R, E)
     rel = q0 - p0
-    ok = np.abs(denom) > EPS
-    safe = np.where(ok, denom, 1.0)
-    return ok, cross2(rel, e) / safe, cross2(rel, d) / safe
+    denom = np.where(np.abs(denom) > EPS, denom, np.nan)
+    return cross2(rel, e) / denom, cross2(rel, d) / denom
 
 
 def segment_hits(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
@@ -45,8 +44,8 @@ def segment_hits(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray)
     edges of occluders and boxes.
     """
     p0 = np.asarray(p0, dtype=np.float64)[:, None]  # (R, 1, 2)
-    ok, t, u = _crossing(p0, np.asarray(p1, dtype=np.float64)[:, None] - p0, q0, q1)
-    return np.where(ok & (t >= 0.0) & (t <= 1.0) & (u >= 0.0) & (u <= 1.0), t, np.inf)
+    t, u = _crossing(p0, np.asarray(p1, dtype=np.float64)[:, None] - p0, q0, q1)
+    return np.where((t >= 0.0) & (t <= 1.0) & (u >= 0.0) & (u <= 1.0), t, np.inf)
 
 
 def segments_intersect(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
@@ -59,8 +58,8 @@ def ray_hits(origin: np.ndarray, direction: np.ndarray, q0: np.ndarray, q1: np.n
     ``inf`` where it does not. ``origin`` (2,), ``direction`` (R, 2) (not normalised:
     s is in units of the direction's length)."""
     o = np.asarray(origin, dtype=np.float64).reshape(1, 1, 2)
-    ok, s, u = _crossing(o, np.asarray(direction, dtype=np.float64)[:, None], q0, q1)  # d: (R, 1, 2)
-    return np.where(ok & (s >= 0.0) & (u >= 0.0) & (u <= 1.0), s, np.inf)
+    s, u = _crossing(o, np.asarray(direction, dtype=np.float64)[:, None], q0, q1)  # d: (R, 1, 2)
+    return np.where((s >= 0.0) & (u >= 0.0) & (u <= 1.0), s, np.inf)
 
 
 def points_in_polygon(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:

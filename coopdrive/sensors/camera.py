@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from coopdrive.geometry import polygon_area, ray_hits, rotate, unit, world_to_frame
+from coopdrive.geometry import EPS, polygon_area, rotate, unit
 from coopdrive.sensors.config import CameraConfig
 from coopdrive.sensors.ground import GroundLabel, GroundTexture
 from coopdrive.sim.truth import GroundMap, ObjectClass, Occluder, Snapshot
@@ -46,6 +46,9 @@ CYCLIST_RGB = (240, 210, 40)
 OTHER_RGB = (160, 100, 60)
 OCCLUDER_RGB = {"building": (150, 138, 124), "parked_truck": (225, 225, 228), "wall": (125, 120, 115)}
 OCCLUDER_DEFAULT_RGB = (140, 140, 140)
+# colour by class index: vehicles (row 0, overwritten by car/truck colour), pedestrians,
+# cyclists, then every other class
+_KIND_RGB = np.array([CAR_RGB[0], PEDESTRIAN_RGB, CYCLIST_RGB, OTHER_RGB], dtype=np.float64)
 TAIL_TINT = np.array([1.35, 0.45, 0.45])  # multiplies a vehicle's rear wall colour [-]
 TOP_BRIGHTEN = 1.15  # multiplies the colour of a prism's top [-]
 SUN_DIR = unit(np.deg2rad(-60.0))  # walls facing south-south-east are lit [unit vector]
@@ -64,6 +67,11 @@ class CameraFrame:
     instance: np.ndarray  # (H, W) int32: Snapshot row of the road user seen, -1 ground/sky, -2 static occluder
     pixel_count: np.ndarray  # (N,) int64 pixels showing each road user
     visible: np.ndarray  # (N,) bool: pixel_count >= min_visible_pixels (the camera's own ego: False)
+
+
+def _to_pixels(rgb: np.ndarray) -> np.ndarray:
+    """Float RGB -> uint8, rounded to nearest (half to even) and clipped to 0..255."""
+    return np.clip(np.rint(rgb), 0, 255).astype(np.uint8)
 
 
 class FrontCamera:
@@ -90,6 +98,11 @@ class FrontCamera:
         self.occluder_heights = np.array([o.height for o in occluders], dtype=np.float64)
         self.occluder_rgb = np.array([OCCLUDER_RGB.get(o.kind, OCCLUDER_DEFAULT_RGB) for o in occluders],
                                      dtype=np.float64).reshape(-1, 3)
+        # all occluder vertices in one array, and which occluder each belongs to
+        self.occluder_sizes = np.array([len(p) for p in self.occluder_polys], dtype=np.int64)
+        self.occluder_vertices = np.concatenate(self.occluder_polys).reshape(-1, 2) if occluders else np.zeros((0, 2))
+        self.occluder_vertex_owner = np.repeat(np.arange(len(self.occluder_polys)), self.occluder_sizes)
+        self.occluder_first = np.r_[0, np.cumsum(self.occluder_sizes)[:-1]].astype(np.int64)
 
     # ------------------------------------------------------------------ static precomputation
     def _init_ground_samples(self) -> None:
@@ -127,12 +140,20 @@ class FrontCamera:
         self.code_lut = row_pal[:, digits].mean(axis=2).reshape(-1, 3)  # (Hg * codes, 3)
         self.code_row_offset = (np.arange(hg) * n_lab ** n_s)[:, None]  # (Hg, 1)
         self.ground_above = self.row_yn[r0:] <= 0  # (Hg,) the horizon row's upper half is sky
+        # per frame the samples are read one sub-pixel plane at a time, (S, Hg, W) each
+        # contiguous, and a frame is assembled in uint8: every colour a pixel can get is
+        # rounded once here (as the float frame used to be at its end), not per frame
+        self.plane_forward = np.ascontiguousarray(self.g_forward.transpose(2, 0, 1))
+        self.plane_left = np.ascontiguousarray(self.g_left.transpose(2, 0, 1))
+        self.plane_off_ground = np.flatnonzero(~self.g_on.transpose(2, 0, 1))  # flat sample indices
+        self.code_lut_u8 = np.ascontiguousarray(_to_pixels(self.code_lut).T)  # (3, Hg * codes)
 
     def _init_sky(self) -> None:
         c = self.config
         t = np.clip((np.arange(c.height) + 0.5) / max(self.cy, 1.0), 0.0, 1.0)[:, None]  # 0 top .. 1 horizon
         sky = SKY_TOP_RGB[None] * (1 - t) + SKY_HORIZON_RGB[None] * t  # (H, 3)
         self.sky = np.broadcast_to(sky[:, None, :], (c.height, c.width, 3)).astype(np.float64)
+        self.sky_u8 = np.ascontiguousarray(_to_pixels(self.sky).transpose(2, 0, 1))  # (3, H, W)
 
     # ------------------------------------------------------------------ per frame
     def camera_pose(self, snapshot: Snapshot, ego_row: int) -> tuple[np.ndarray, float]:
@@ -149,85 +170,135 @@ class FrontCamera:
                     exclude_row: int = -1) -> CameraFrame:
         """The frame from a camera at ``origin`` (2,) [m] looking along ``heading`` [rad]."""
         c = self.config
-        img = self.sky.copy()  # (H, W, 3) float
-        img[self.ground_row0:] = self._ground(origin, heading)
+        img = self.sky_u8.copy()  # (3, H, W) uint8, channels first as CameraFrame.image
+        img[:, self.ground_row0:] = self._ground(origin, heading)
         instance = np.full((c.height, c.width), -1, dtype=np.int32)
-        polys, heights, rgb, owner, rear = self._prisms(snapshot, exclude_row)
-        keep = self._cull(polys, origin, heading)
-        if keep:
-            self._draw_prisms(img, instance, [polys[i] for i in keep], heights[keep], rgb[keep],
-                              owner[keep], rear[keep], origin, heading)
+        prisms = self._prisms(snapshot, exclude_row, origin, heading)
+        if len(prisms[1]):
+            self._draw_prisms(img, instance, *prisms, origin, heading)
         n = len(snapshot)
         rows = instance[instance >= 0]
         count = np.bincount(rows, minlength=n)[:n].astype(np.int64) if n else np.zeros(0, dtype=np.int64)
-        image = np.clip(np.rint(img), 0, 255).astype(np.uint8).transpose(2, 0, 1)
-        return CameraFrame(np.ascontiguousarray(image), instance, count, count >= c.min_visible_pixels)
+        return CameraFrame(img, instance, count, count >= c.min_visible_pixels)
 
     def _ground(self, origin: np.ndarray, heading: float) -> np.ndarray:
-        """(Hg, W, 3) ground colours below the horizon."""
+        """(3, Hg, W) uint8 ground colours below the horizon."""
         cos, sin = np.cos(heading), np.sin(heading)
-        wx = origin[0] + cos * self.g_forward - sin * self.g_left
-        wy = origin[1] + sin * self.g_forward + cos * self.g_left
-        labels = np.where(self.g_on, self.texture.lookup(wx, wy), HAZE_LABEL)  # (Hg, W, S) uint8
+        wx = origin[0] + cos * self.plane_forward - sin * self.plane_left  # (S, Hg, W)
+        wy = origin[1] + sin * self.plane_forward + cos * self.plane_left
+        labels = np.take(self.texture.labels, self.texture.cells(wx, wy))  # (S, Hg, W) uint8
+        labels.reshape(-1)[self.plane_off_ground] = HAZE_LABEL  # beyond max depth: haze
         # a pixel's S sample labels form one code; a per-row table maps codes to mean colours
-        code = labels.astype(np.intp) @ self.code_weights  # (Hg, W)
-        ground = np.take(self.code_lut, code + self.code_row_offset, axis=0)  # (Hg, W, 3)
-        ground[self.ground_above] = self.sky[self.ground_row0:][self.ground_above]
+        code = self.code_row_offset + labels[0]
+        for plane, weight in zip(labels[1:], self.code_weights[1:]):
+            code += plane * weight  # weight is an intp scalar: no uint8 overflow
+        ground = np.take(self.code_lut_u8, code, axis=1)  # (3, Hg, W)
+        ground[:, self.ground_above] = self.sky_u8[:, self.ground_row0:][:, self.ground_above]
         return ground
 
-    def _prisms(self, snapshot: Snapshot, exclude_row: int):
-        """Footprints, heights, colours, owners (row or -2) and rear-edge index of all prisms."""
-        rows = [i for i in range(len(snapshot)) if i != exclude_row]
-        corners = snapshot.corners()
-        polys = [corners[i] for i in rows] + self.occluder_polys
-        heights = np.concatenate([snapshot.height[rows], self.occluder_heights])
-        rgb = np.concatenate([self._user_rgb(snapshot, np.asarray(rows, dtype=np.int64)),
-                              self.occluder_rgb]).reshape(-1, 3)
-        owner = np.concatenate([np.asarray(rows, dtype=np.int64), np.full(len(self.occluder_polys), -2)])
+    def _prisms(self, snapshot: Snapshot, exclude_row: int, origin: np.ndarray, heading: float):
+        """The prisms with some part ahead of the camera and within max depth, road users
+        (in row order) then occluders: (E, 2) footprint vertices, (P,) vertex counts,
+        heights, (P, 3) colours, owners (row or -2) and rear-edge index (-1: none)."""
+        users = np.flatnonzero(np.arange(len(snapshot)) != exclude_row)
+        corners = snapshot.corners()[users]  # (U, 4, 2)
+        # forward distance of every vertex (the x of world_to_frame, written out)
+        cos, sin = np.cos(heading), np.sin(heading)
+        d = corners - origin
+        fwd = cos * d[..., 0] + sin * d[..., 1]  # (U, 4)
+        keep = (fwd.max(axis=1) > NEAR_M) & (fwd.min(axis=1) < self.config.max_depth_m)
+        users, corners = users[keep], corners[keep]
+        keep = np.zeros(len(self.occluder_polys), dtype=bool)
+        if len(keep):
+            d = self.occluder_vertices - origin
+            fwd = cos * d[:, 0] + sin * d[:, 1]
+            keep = ((np.maximum.reduceat(fwd, self.occluder_first) > NEAR_M)
+                    & (np.minimum.reduceat(fwd, self.occluder_first) < self.config.max_depth_m))
+        occ = np.flatnonzero(keep)
+        vertices = np.concatenate([corners.reshape(-1, 2), self.occluder_vertices[keep[self.occluder_vertex_owner]]])
+        sizes = np.concatenate([np.full(len(users), 4, dtype=np.int64), self.occluder_sizes[occ]])
+        heights = np.concatenate([snapshot.height[users], self.occluder_heights[occ]])
+        rgb = np.concatenate([self._user_rgb(snapshot, users), self.occluder_rgb[occ]]).reshape(-1, 3)
+        owner = np.concatenate([users.astype(np.int64), np.full(len(occ), -2, dtype=np.int64)])
         # corners go FL, RL, RR, FR: edge 1 (RL -> RR) is a road user's rear; occluders have none
-        is_vehicle = snapshot.classes[rows] == ObjectClass.VEHICLE
-        rear = np.concatenate([np.where(is_vehicle, 1, -1), np.full(len(self.occluder_polys), -1)]).astype(np.int64)
-        return polys, heights, rgb, owner, rear
+        is_vehicle = snapshot.classes[users] == ObjectClass.VEHICLE
+        rear = np.concatenate([np.where(is_vehicle, 1, -1), np.full(len(occ), -1)]).astype(np.int64)
+        return vertices, sizes, heights, rgb, owner, rear
 
     @staticmethod
     def _user_rgb(snapshot: Snapshot, rows: np.ndarray) -> np.ndarray:
+        """(len(rows), 3) colours: cars by id, trucks, pedestrians, cyclists, anything else."""
         cls = snapshot.classes[rows]
-        rgb = CAR_RGB[snapshot.ids[rows] % len(CAR_RGB)].copy()
-        rgb[(cls == ObjectClass.VEHICLE) & (snapshot.length[rows] >= TRUCK_MIN_LENGTH_M)] = TRUCK_RGB
-        rgb[cls == ObjectClass.PEDESTRIAN] = PEDESTRIAN_RGB
-        rgb[cls == ObjectClass.CYCLIST] = CYCLIST_RGB
-        rgb[(cls != ObjectClass.VEHICLE) & (cls != ObjectClass.PEDESTRIAN) & (cls != ObjectClass.CYCLIST)] = OTHER_RGB
+        kind = np.where((cls >= ObjectClass.VEHICLE) & (cls <= ObjectClass.CYCLIST), cls, len(_KIND_RGB) - 1)
+        rgb = _KIND_RGB[kind]
+        car = np.flatnonzero(cls == ObjectClass.VEHICLE)
+        rgb[car] = np.where((snapshot.length[rows[car]] >= TRUCK_MIN_LENGTH_M)[:, None], TRUCK_RGB,
+                            CAR_RGB[snapshot.ids[rows[car]] % len(CAR_RGB)])
         return rgb
 
-    def _cull(self, polys: list[np.ndarray], origin: np.ndarray, heading: float) -> list[int]:
-        """Indices of prisms with some part ahead of the camera and within max depth."""
-        if not polys:
-            return []
-        sizes = np.array([len(p) for p in polys])
-        local = world_to_frame(np.concatenate(polys), origin, heading)  # (V, 2)
-        fwd = np.maximum.reduceat(local[:, 0], np.r_[0, np.cumsum(sizes)[:-1]])
-        near = np.minimum.reduceat(local[:, 0], np.r_[0, np.cumsum(sizes)[:-1]])
-        return [i for i in range(len(polys)) if fwd[i] > NEAR_M and near[i] < self.config.max_depth_m]
+    def _column_hits(self, start: np.ndarray, end: np.ndarray, sizes: np.ndarray, first: np.ndarray,
+                     origin: np.ndarray, heading: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Where each pixel column's ground-plane ray meets each prism: (W, P) forward
+        depths [m] at which it enters (inf: it misses) and leaves (-inf: it misses), and
+        the edge (row of ``start``) it enters through (meaningful only where it enters).
 
-    def _draw_prisms(self, img, instance, polys, heights, rgb, owner, rear, origin, heading) -> None:
+        The depths are :func:`coopdrive.geometry.ray_hits`' entry by entry, computed only
+        for the columns that can see a prism: a prism whose vertices are all at least
+        ``NEAR_M`` ahead lies within the wedge of its vertices' bearings, so columns over
+        one pixel outside their column span (exact to ~1e-6 px here) cannot meet it.
+        """
+        n_cols, n_prisms = len(self.col_dirs), len(sizes)
+        dirs = rotate(self.col_dirs, heading)  # (W, 2) world; ray parameter = forward depth
+        cos, sin = np.cos(heading), np.sin(heading)
+        rel = start - np.asarray(origin, dtype=np.float64)  # (E, 2) vertices from the camera
+        fwd, left = cos * rel[:, 0] + sin * rel[:, 1], cos * rel[:, 1] - sin * rel[:, 0]
+        vertex_col = (self.cx - 0.5) - self.focal_px * left / np.maximum(fwd, NEAR_M)  # ray column through it
+        ahead = np.minimum.reduceat(fwd, first) >= NEAR_M  # (P,) the span is valid
+        col_lo = np.where(ahead, np.floor(np.minimum.reduceat(vertex_col, first)) - 1, 0)
+        col_hi = np.where(ahead, np.ceil(np.maximum.reduceat(vertex_col, first)) + 1, n_cols - 1)
+        col_lo = np.clip(col_lo, 0, n_cols - 1).astype(np.int64)
+        col_hi = np.clip(col_hi, 0, n_cols - 1).astype(np.int64)
+        # the (prism, column) pairs to test, prism by prism, and the edges of each pair
+        n_span = col_hi - col_lo + 1  # (P,) >= 1
+        pair_prism = np.repeat(np.arange(n_prisms), n_span)
+        pair_col = np.arange(len(pair_prism)) - np.repeat(np.cumsum(n_span) - n_span - col_lo, n_span)
+        n_edges = sizes[pair_prism]
+        group = np.cumsum(n_edges) - n_edges  # first test of each pair
+        test_pair = np.repeat(np.arange(len(pair_prism)), n_edges)
+        test_edge = np.arange(len(test_pair)) - np.repeat(group - first[pair_prism], n_edges)
+        # ray_hits term for term: e = end - start, q = start - origin, d = the column's ray
+        e = end - start
+        q_cross_e = rel[:, 0] * e[:, 1] - rel[:, 1] * e[:, 0]
+        dx, dy = dirs[pair_col[test_pair]].T
+        ex, ey, qx, qy, qe = e[test_edge, 0], e[test_edge, 1], rel[test_edge, 0], rel[test_edge, 1], q_cross_e[test_edge]
+        denom = dx * ey - dy * ex
+        denom = np.where(np.abs(denom) > EPS, denom, np.nan)  # parallel: no crossing
+        depth, u = qe / denom, (qx * dy - qy * dx) / denom
+        depth = np.where((depth >= 0.0) & (u >= 0.0) & (u <= 1.0), depth, np.inf)
+        enter = np.minimum.reduceat(depth, group)  # per pair
+        leave = np.maximum.reduceat(np.where(np.isfinite(depth), depth, -np.inf), group)
+        # the wall the column enters through: its colour (shade by the sun; rears tinted)
+        entry = np.maximum.reduceat(np.where(depth == enter[test_pair], test_edge, -1), group)
+        z_in = np.full((n_cols, n_prisms), np.inf)
+        z_out = np.full((n_cols, n_prisms), -np.inf)
+        entry_edge = np.zeros((n_cols, n_prisms), dtype=np.int64)
+        z_in[pair_col, pair_prism], z_out[pair_col, pair_prism], entry_edge[pair_col, pair_prism] = enter, leave, entry
+        return z_in, z_out, entry_edge
+
+    def _draw_prisms(self, img, instance, start, sizes, heights, rgb, owner, rear, origin, heading) -> None:
+        """Paint the prisms (as :meth:`_prisms` gives them) into the uint8 frame ``img``
+        (3, H, W) and their owners into ``instance`` (H, W)."""
         c = self.config
-        sizes = np.array([len(p) for p in polys])
-        first = np.r_[0, np.cumsum(sizes)[:-1]]  # (P,) index of each prism's first edge
-        start = np.concatenate(polys)  # (E, 2)
-        edge_owner = np.repeat(np.arange(len(polys)), sizes)  # (E,) prism of each edge
+        first = np.cumsum(sizes) - sizes  # (P,) index of each prism's first edge
+        edge_owner = np.repeat(np.arange(len(sizes)), sizes)  # (E,) prism of each edge
         nxt = np.arange(1, len(start) + 1)
         nxt[first + sizes - 1] = first  # each polygon's last vertex closes onto its first
         end = start[nxt]
-        dirs = rotate(self.col_dirs, heading)  # (W, 2) world; ray parameter = forward depth
-        s = ray_hits(origin, dirs, start, end)  # (W, E)
-        z_in = np.minimum.reduceat(s, first, axis=1)  # (W, P)
-        z_out = np.maximum.reduceat(np.where(np.isfinite(s), s, -np.inf), first, axis=1)
-        # the wall the column enters through: its colour (shade by the sun; rears tinted)
-        entry = np.where(s == z_in[:, edge_owner], np.arange(len(start))[None, :], -1)
-        entry_edge = np.maximum.reduceat(entry, first, axis=1)  # (W, P)
+        z_in, z_out, entry_edge = self._column_hits(start, end, sizes, first, origin, heading)
         edge = end - start
         normal = np.stack([edge[:, 1], -edge[:, 0]], axis=1)  # outward for counter-clockwise polygons
-        normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
+        # the Euclidean norm exactly as np.linalg.norm computes it, without its overhead
+        normal /= np.maximum(np.sqrt(np.add.reduce(normal * normal, axis=1, keepdims=True)), 1e-12)
         shade = AMBIENT + DIFFUSE * np.clip(normal @ SUN_DIR, 0.0, 1.0)  # (E,)
         edge_rgb = rgb[edge_owner] * shade[:, None]
         local_edge = np.arange(len(start)) - first[edge_owner]
@@ -246,25 +317,47 @@ class FrontCamera:
         r_lo = np.ceil(np.clip(yn_top * f + cy - 0.5, -1, c.height)).astype(np.int64)  # (W, P)
         r_hi = np.floor(np.clip(cam_h / zi * f + cy - 0.5, -1, c.height)).astype(np.int64) + 1
         r_wall = np.ceil(np.clip(yn_wall_top * f + cy - 0.5, -1, c.height)).astype(np.int64)
-        # painter's algorithm per column, far to near by entry depth: exact because
-        # footprints are disjoint; one pass per depth rank, not per prism
+        # per column, prisms by depth rank (nearest first); a rank whose prism the column
+        # misses covers no row (lo = H)
+        n_cols, n_prisms, n_rows = len(self.col_dirs), len(sizes), c.height
         order = np.argsort(np.where(hit, zi, np.inf), axis=1, kind="stable")  # (W, P)
-        lo = np.where(np.take_along_axis(hit, order, axis=1), np.take_along_axis(r_lo, order, axis=1), c.height)
-        hi = np.take_along_axis(r_hi, order, axis=1)  # (W, P) by depth rank; lo = H: no pixel
-        rows = np.arange(c.height)[:, None]  # (H, 1)
-        front = np.full((c.height, c.width), -1, dtype=np.int64)
-        for k in range(int(hit.sum(axis=1).max()) - 1, -1, -1):
-            mask = (rows >= lo[:, k]) & (rows < hi[:, k])  # (H, W)
-            np.copyto(front, order[:, k], where=mask)
-        r, col = np.nonzero(front >= 0)
-        if r.size == 0:
+        lo = np.where(np.take_along_axis(hit, order, axis=1), np.take_along_axis(r_lo, order, axis=1), n_rows)
+        lo = np.maximum(lo, 0)  # rows above the image are not drawn
+        hi = np.minimum(np.take_along_axis(r_hi, order, axis=1), n_rows)  # (W, P) by rank
+        # Painter's algorithm (far to near, nearer overwrites) in closed form: a nearer
+        # prism's foot row is never above a farther one's (r_hi falls as the entry depth
+        # grows), so in each column a prism shows from its top row down to its foot or to
+        # the top of the nearest prism in front of it, whichever comes first.
+        in_front_top = np.empty_like(lo)
+        in_front_top[:, 0] = n_rows
+        np.minimum.accumulate(lo[:, :-1], axis=1, out=in_front_top[:, 1:])
+        shown_hi = np.minimum(hi, in_front_top)
+        split = np.take_along_axis(r_wall, order, axis=1)  # rows above it show the roof
+        # each shown (column, prism) is two row intervals, roof [lo, split) and wall
+        # [split, shown_hi), either possibly empty
+        starts = np.stack([lo, np.maximum(lo, split)])  # (2, W, P): roof, wall
+        ends = np.stack([np.minimum(split, shown_hi), shown_hi])
+        drawn = starts < ends
+        is_wall, col, rank = np.nonzero(drawn)  # the M intervals drawn
+        if len(col) == 0:
             return
-        p = front[r, col]
-        # colours per (column, prism), hazed by entry depth, then gathered per pixel
-        haze = (HAZE_MAX * np.clip(zi / c.max_depth_m, 0.0, 1.0) ** 1.5)[..., None]  # (W, P, 1)
-        wall = edge_rgb[np.maximum(entry_edge, 0)]  # (W, P, 3)
-        roof = np.minimum(rgb * TOP_BRIGHTEN, 255.0)[None]  # (1, P, 3)
-        wall = np.minimum(wall, 255.0) * (1 - haze) + HAZE_RGB * haze
-        roof = roof * (1 - haze) + HAZE_RGB * haze
-        img[r, col] = np.where((r < r_wall[col, p])[:, None], roof[col, p], wall[col, p])
-        instance[r, col] = owner[p]
+        prism = order[col, rank]
+        # the intervals of one column are disjoint, so their start rows differ, and so do
+        # their end rows: a cumulative sum over rows of +label at each start and -label at
+        # each end is, per pixel, the label (1..M) of the interval it shows, or 0
+        label = np.arange(1, len(col) + 1)
+        events = np.zeros((n_rows + 1, n_cols), dtype=np.int64)
+        events[starts[drawn], col] = label
+        events[ends[drawn], col] -= label
+        code = np.cumsum(events[:n_rows], axis=0).reshape(-1)  # (H * W,)
+        pixel = np.flatnonzero(code)
+        interval = code[pixel] - 1
+        # colours per interval, hazed by the prism's entry depth in that column
+        haze = (HAZE_MAX * np.clip(zi[col, prism] / c.max_depth_m, 0.0, 1.0) ** 1.5)[:, None]  # (M, 1)
+        roof = np.minimum(rgb[prism] * TOP_BRIGHTEN, 255.0)
+        wall = np.minimum(edge_rgb[np.maximum(entry_edge[col, prism], 0)], 255.0)
+        colour = np.where(is_wall[:, None] == 1, wall, roof) * (1 - haze) + HAZE_RGB * haze  # (M, 3)
+        # flat views of each channel and of the instances (reshape raises rather than copy)
+        for channel, value in zip(np.reshape(img, (3, -1), copy=False), _to_pixels(colour).T):
+            channel[pixel] = value[interval]
+        np.reshape(instance, -1, copy=False)[pixel] = owner[prism][interval]

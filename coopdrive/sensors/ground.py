@@ -109,8 +109,15 @@ class GroundTexture:
 
     def lookup(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Labels at world points (any shape); off-road outside the texture."""
+        return np.take(self.labels, self.cells(x, y))
+
+    def cells(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Flat indices into ``labels`` of the cells holding world points (any shape)."""
         h, w = self.labels.shape
-        # the texture's outermost cells are off-road (the margin), so clipping = off-road outside
-        col = np.clip((x - self.x0) * (1.0 / self.res), 0, w - 1).astype(np.intp)
-        row = np.clip((self.y1 - y) * (1.0 / self.res), 0, h - 1).astype(np.intp)
-        return self.labels[row, col]
+        # the texture's outermost cells are off-road (the margin), so clipping = off-road
+        # outside; maximum/minimum clip as np.clip does, with less call overhead
+        col = np.minimum(np.maximum((x - self.x0) * (1.0 / self.res), 0), w - 1).astype(np.intp)
+        row = np.minimum(np.maximum((self.y1 - y) * (1.0 / self.res), 0), h - 1).astype(np.intp)
+        row *= w
+        row += col
+        return row

@@ -180,43 +180,58 @@ class RsuSensor:
         confuse_pick = rng.integers(0, 2, size=n)
 
         rows = np.flatnonzero(u_detect < p)
+        d = len(rows)
         grow = 1.0 + c.noise_growth_per_100m * ranges[rows] / 100.0
         heading = snapshot.heading[rows]
-        along, across = unit(heading), unit(heading + np.pi / 2)
-        offset = (noise_pos[rows, :1] * c.position_sigma_long_m * along
-                  + noise_pos[rows, 1:] * c.position_sigma_lat_m * across) * grow[:, None]
+        # the box's along and across unit vectors, (cos, sin) of heading and heading + pi/2,
+        # one trig call each for both angles
+        angles = np.empty((2, d))
+        angles[0] = heading
+        np.add(heading, np.pi / 2, out=angles[1])
+        cos, sin = np.cos(angles), np.sin(angles)  # (2, D): along, across
+        noise_long = noise_pos[rows, 0] * c.position_sigma_long_m
+        noise_lat = noise_pos[rows, 1] * c.position_sigma_lat_m
+        position = np.empty((d, 2))
+        position[:, 0] = (noise_long * cos[0] + noise_lat * cos[1]) * grow
+        position[:, 1] = (noise_long * sin[0] + noise_lat * sin[1]) * grow
+        position += snapshot.position[rows]
         det_heading = heading + noise_head[rows] * c.heading_sigma_rad * grow
         det_heading = wrap_angle(det_heading + np.where(u_flip[rows] < c.heading_flip_prob, np.pi, 0.0))
-        size = np.stack([snapshot.length[rows], snapshot.width[rows], snapshot.height[rows]], axis=1)
+        size = np.empty((d, 3))
+        size[:, 0], size[:, 1], size[:, 2] = snapshot.length[rows], snapshot.width[rows], snapshot.height[rows]
         size = np.maximum(size * (1.0 + noise_size[rows] * c.size_sigma_frac * grow[:, None]), MIN_SIZE_M)
-        score = np.clip(p[rows] + noise_score[rows] * c.score_sigma, MIN_SCORE, 1.0)
+        score = np.minimum(np.maximum(p[rows] + noise_score[rows] * c.score_sigma, MIN_SCORE), 1.0)
         classes = self._confuse(snapshot.classes[rows], u_confuse[rows] < c.class_confusion_prob,
                                 confuse_pick[rows])
         true = Detections(
             time_s=float(snapshot.time_s),
-            position=snapshot.position[rows] + offset,
+            position=position,
             heading=det_heading,
             velocity=snapshot.velocity[rows] + noise_vel[rows] * c.velocity_sigma_mps,
             length=size[:, 0], width=size[:, 1], height=size[:, 2],
             classes=classes, score=score, truth_id=snapshot.ids[rows].astype(np.int64),
         )
-        return self._shuffle(self._concat(true, self._false_alarms(snapshot.time_s, rng)), rng)
+        false = self._false_alarms(snapshot.time_s, rng)
+        return self._shuffle(true if false is None else self._concat(true, false), rng)
 
     @staticmethod
     def _confuse(classes: np.ndarray, confused: np.ndarray, pick: np.ndarray) -> np.ndarray:
         """Replace confused classes by one of the two other detected classes."""
-        out = classes.astype(np.int8).copy()
+        out = classes.astype(np.int8)  # a copy
+        if not confused.any():
+            return out
         for i in np.flatnonzero(confused):
             others = DETECTED_CLASSES[DETECTED_CLASSES != out[i]]
             out[i] = others[pick[i] % len(others)]
         return out
 
-    def _false_alarms(self, time_s: float, rng: np.random.Generator) -> Detections:
-        """Poisson-many phantom boxes, uniform over the covered sector's area."""
+    def _false_alarms(self, time_s: float, rng: np.random.Generator) -> Detections | None:
+        """Poisson-many phantom boxes, uniform over the covered sector's area; None when
+        there are none (most scans: nothing to build or join)."""
         c = self.config
         k = int(rng.poisson(c.false_alarms_per_scan))
         if k == 0:
-            return Detections.empty(float(time_s))
+            return None
         r = c.range_m * np.sqrt(rng.random(k))  # sqrt: uniform per unit area, not per metre
         half = np.pi if c.fov_deg >= 360.0 else self.half_fov_rad
         bearing = self.facing_rad + (rng.random(k) * 2.0 - 1.0) * half
@@ -235,8 +250,6 @@ class RsuSensor:
 
     @staticmethod
     def _concat(a: Detections, b: Detections) -> Detections:
-        if len(b) == 0:
-            return a
         return Detections(a.time_s, *(np.concatenate([getattr(a, f), getattr(b, f)]) for f in
                                       ("position", "heading", "velocity", "length", "width",
                                        "height", "classes", "score", "truth_id")))
