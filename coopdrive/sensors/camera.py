@@ -74,6 +74,14 @@ def _to_pixels(rgb: np.ndarray) -> np.ndarray:
     return np.clip(np.rint(rgb), 0, 255).astype(np.uint8)
 
 
+def _pack_rgb(rgb: np.ndarray) -> np.ndarray:
+    """(..., 3) uint8 RGB -> (...) little-endian uint32 with R in the first byte: a frame
+    is filled one 4-byte pixel at a time and unpacked to channels once at the end."""
+    packed = np.zeros(rgb.shape[:-1] + (4,), dtype=np.uint8)
+    packed[..., :3] = rgb
+    return packed.view("<u4")[..., 0]
+
+
 class FrontCamera:
     """A front camera on an ego; the ground and static occluders are fixed at construction."""
 
@@ -146,14 +154,14 @@ class FrontCamera:
         self.plane_forward = np.ascontiguousarray(self.g_forward.transpose(2, 0, 1))
         self.plane_left = np.ascontiguousarray(self.g_left.transpose(2, 0, 1))
         self.plane_off_ground = np.flatnonzero(~self.g_on.transpose(2, 0, 1))  # flat sample indices
-        self.code_lut_u8 = np.ascontiguousarray(_to_pixels(self.code_lut).T)  # (3, Hg * codes)
+        self.code_lut_rgbx = _pack_rgb(_to_pixels(self.code_lut))  # (Hg * codes,)
 
     def _init_sky(self) -> None:
         c = self.config
         t = np.clip((np.arange(c.height) + 0.5) / max(self.cy, 1.0), 0.0, 1.0)[:, None]  # 0 top .. 1 horizon
         sky = SKY_TOP_RGB[None] * (1 - t) + SKY_HORIZON_RGB[None] * t  # (H, 3)
         self.sky = np.broadcast_to(sky[:, None, :], (c.height, c.width, 3)).astype(np.float64)
-        self.sky_u8 = np.ascontiguousarray(_to_pixels(self.sky).transpose(2, 0, 1))  # (3, H, W)
+        self.sky_rgbx = _pack_rgb(_to_pixels(self.sky))  # (H, W)
 
     # ------------------------------------------------------------------ per frame
     def camera_pose(self, snapshot: Snapshot, ego_row: int) -> tuple[np.ndarray, float]:
@@ -170,8 +178,8 @@ class FrontCamera:
                     exclude_row: int = -1) -> CameraFrame:
         """The frame from a camera at ``origin`` (2,) [m] looking along ``heading`` [rad]."""
         c = self.config
-        img = self.sky_u8.copy()  # (3, H, W) uint8, channels first as CameraFrame.image
-        img[:, self.ground_row0:] = self._ground(origin, heading)
+        img = self.sky_rgbx.copy()  # (H, W) packed pixels
+        img[self.ground_row0:] = self._ground(origin, heading)
         instance = np.full((c.height, c.width), -1, dtype=np.int32)
         prisms = self._prisms(snapshot, exclude_row, origin, heading)
         if len(prisms[1]):
@@ -179,10 +187,11 @@ class FrontCamera:
         n = len(snapshot)
         rows = instance[instance >= 0]
         count = np.bincount(rows, minlength=n)[:n].astype(np.int64) if n else np.zeros(0, dtype=np.int64)
-        return CameraFrame(img, instance, count, count >= c.min_visible_pixels)
+        image = np.ascontiguousarray(img.view(np.uint8).reshape(c.height, c.width, 4)[..., :3].transpose(2, 0, 1))
+        return CameraFrame(image, instance, count, count >= c.min_visible_pixels)
 
     def _ground(self, origin: np.ndarray, heading: float) -> np.ndarray:
-        """(3, Hg, W) uint8 ground colours below the horizon."""
+        """(Hg, W) packed ground colours (see ``_pack_rgb``) below the horizon."""
         cos, sin = np.cos(heading), np.sin(heading)
         wx = origin[0] + cos * self.plane_forward - sin * self.plane_left  # (S, Hg, W)
         wy = origin[1] + sin * self.plane_forward + cos * self.plane_left
@@ -192,8 +201,8 @@ class FrontCamera:
         code = self.code_row_offset + labels[0]
         for plane, weight in zip(labels[1:], self.code_weights[1:]):
             code += plane * weight  # weight is an intp scalar: no uint8 overflow
-        ground = np.take(self.code_lut_u8, code, axis=1)  # (3, Hg, W)
-        ground[:, self.ground_above] = self.sky_u8[:, self.ground_row0:][:, self.ground_above]
+        ground = np.take(self.code_lut_rgbx, code)  # (Hg, W)
+        ground[self.ground_above] = self.sky_rgbx[self.ground_row0:][self.ground_above]
         return ground
 
     def _prisms(self, snapshot: Snapshot, exclude_row: int, origin: np.ndarray, heading: float):
@@ -286,8 +295,8 @@ class FrontCamera:
         return z_in, z_out, entry_edge
 
     def _draw_prisms(self, img, instance, start, sizes, heights, rgb, owner, rear, origin, heading) -> None:
-        """Paint the prisms (as :meth:`_prisms` gives them) into the uint8 frame ``img``
-        (3, H, W) and their owners into ``instance`` (H, W)."""
+        """Paint the prisms (as :meth:`_prisms` gives them) into the packed frame ``img``
+        (H, W) and their owners into ``instance`` (H, W)."""
         c = self.config
         first = np.cumsum(sizes) - sizes  # (P,) index of each prism's first edge
         edge_owner = np.repeat(np.arange(len(sizes)), sizes)  # (E,) prism of each edge
@@ -345,11 +354,11 @@ class FrontCamera:
         # the intervals of one column are disjoint, so their start rows differ, and so do
         # their end rows: a cumulative sum over rows of +label at each start and -label at
         # each end is, per pixel, the label (1..M) of the interval it shows, or 0
-        label = np.arange(1, len(col) + 1)
-        events = np.zeros((n_rows + 1, n_cols), dtype=np.int64)
+        label = np.arange(1, len(col) + 1, dtype=np.int32)
+        events = np.zeros((n_rows + 1, n_cols), dtype=np.int32)
         events[starts[drawn], col] = label
         events[ends[drawn], col] -= label
-        code = np.cumsum(events[:n_rows], axis=0).reshape(-1)  # (H * W,)
+        code = np.cumsum(events[:n_rows], axis=0, dtype=np.int32).reshape(-1)  # (H * W,)
         pixel = np.flatnonzero(code)
         interval = code[pixel] - 1
         # colours per interval, hazed by the prism's entry depth in that column
@@ -357,7 +366,6 @@ class FrontCamera:
         roof = np.minimum(rgb[prism] * TOP_BRIGHTEN, 255.0)
         wall = np.minimum(edge_rgb[np.maximum(entry_edge[col, prism], 0)], 255.0)
         colour = np.where(is_wall[:, None] == 1, wall, roof) * (1 - haze) + HAZE_RGB * haze  # (M, 3)
-        # flat views of each channel and of the instances (reshape raises rather than copy)
-        for channel, value in zip(np.reshape(img, (3, -1), copy=False), _to_pixels(colour).T):
-            channel[pixel] = value[interval]
+        # flat views of the frame and the instances (reshape raises rather than copy)
+        np.reshape(img, -1, copy=False)[pixel] = _pack_rgb(_to_pixels(colour))[interval]
         np.reshape(instance, -1, copy=False)[pixel] = owner[prism][interval]

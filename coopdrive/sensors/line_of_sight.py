@@ -130,8 +130,8 @@ def blocked_sight_lines(origin: np.ndarray, origin_height: float, ends: np.ndarr
                         ray_owner: np.ndarray, walls: SightWalls) -> np.ndarray:
     """(R,) bool: is the sight line from ``origin`` (2,) at ``origin_height`` [m] to each of
     ``ends`` (R, 2) [m] at ``end_height`` (R,) [m] blocked by a wall it crosses short of
-    its end below the wall's top? Walls owned by the ray's ``ray_owner`` (R,) (Snapshot
-    row, -1 for none) never block it.
+    its end below the wall's top? ``ray_owner`` (R,) is the Snapshot row (>= 0) of each
+    ray's target: walls it owns never block it (static walls are owned by -1).
 
     The crossing is :func:`coopdrive.geometry.segment_hits`'s, term for term: with the
     wall direction e and start-from-origin q, the ray d crosses at t = (q x e) / (d x e)
