@@ -86,6 +86,7 @@ class RsuSensor:
         # from the sensor, once
         self.static_walls = occluder_walls(occluders) if config.occluders_block else occluder_walls(())
         self._static_sight = SightWalls.seen_from(self.static_walls, self.origin)
+        self._class_factor = np.asarray(config.class_detect_factor, dtype=np.float64)  # by ObjectClass value
 
     # ------------------------------------------------------------------ deterministic parts
     def ranges(self, snapshot: Snapshot) -> np.ndarray:
@@ -155,7 +156,7 @@ class RsuSensor:
     def _detection_probability(self, snapshot: Snapshot, ranges: np.ndarray, frac: np.ndarray) -> np.ndarray:
         c = self.config
         logistic = 1.0 / (1.0 + np.exp((ranges - c.detect_half_range_m) / c.detect_falloff_m))
-        factor = np.asarray(c.class_detect_factor)[snapshot.classes.astype(np.int64)]
+        factor = self._class_factor[snapshot.classes]
         p = c.detect_prob_max * factor * frac * logistic
         return np.where(frac >= max(c.min_visible_fraction, 1e-9), p, 0.0)
 
@@ -180,6 +181,12 @@ class RsuSensor:
         confuse_pick = rng.integers(0, 2, size=n)
 
         rows = np.flatnonzero(u_detect < p)
+        # then the false alarms and the output shuffle: drawn here, before the noise is
+        # applied (which draws nothing), so the stream is the same as drawing them after
+        false = self._false_alarms(snapshot.time_s, rng)
+        order = rng.permutation(len(rows) + (0 if false is None else len(false)))
+        if false is None:  # nothing to join: compute the detections in their shuffled order directly
+            rows = rows[order]
         d = len(rows)
         grow = 1.0 + c.noise_growth_per_100m * ranges[rows] / 100.0
         heading = snapshot.heading[rows]
@@ -211,8 +218,7 @@ class RsuSensor:
             length=size[:, 0], width=size[:, 1], height=size[:, 2],
             classes=classes, score=score, truth_id=snapshot.ids[rows].astype(np.int64),
         )
-        false = self._false_alarms(snapshot.time_s, rng)
-        return self._shuffle(true if false is None else self._concat(true, false), rng)
+        return true if false is None else self._shuffle(self._concat(true, false), order)
 
     @staticmethod
     def _confuse(classes: np.ndarray, confused: np.ndarray, pick: np.ndarray) -> np.ndarray:
@@ -255,8 +261,7 @@ class RsuSensor:
                                        "height", "classes", "score", "truth_id")))
 
     @staticmethod
-    def _shuffle(d: Detections, rng: np.random.Generator) -> Detections:
-        order = rng.permutation(len(d))
+    def _shuffle(d: Detections, order: np.ndarray) -> Detections:
         return Detections(d.time_s, *(getattr(d, f)[order] for f in
                                       ("position", "heading", "velocity", "length", "width",
                                        "height", "classes", "score", "truth_id")))
