@@ -151,7 +151,9 @@ class FrontCamera:
         # per frame the samples are read one sub-pixel plane at a time, (S, Hg, W) each
         # contiguous, and a frame is assembled in uint8: every colour a pixel can get is
         # rounded once here (as the float frame used to be at its end), not per frame
-        self.plane_forward = np.ascontiguousarray(self.g_forward.transpose(2, 0, 1))
+        # a sample's forward offset depends on its row only: (S, Hg, 1), so cos and sin
+        # multiply it once per row (the same products, broadcast along the row)
+        self.plane_forward = np.ascontiguousarray(self.g_forward.transpose(2, 0, 1)[:, :, :1])
         self.plane_left = np.ascontiguousarray(self.g_left.transpose(2, 0, 1))
         self.plane_off_ground = np.flatnonzero(~self.g_on.transpose(2, 0, 1))  # flat sample indices
         self.code_lut_rgbx = _pack_rgb(_to_pixels(self.code_lut))  # (Hg * codes,)
@@ -193,8 +195,8 @@ class FrontCamera:
     def _ground(self, origin: np.ndarray, heading: float) -> np.ndarray:
         """(Hg, W) packed ground colours (see ``_pack_rgb``) below the horizon."""
         cos, sin = np.cos(heading), np.sin(heading)
-        wx = origin[0] + cos * self.plane_forward - sin * self.plane_left  # (S, Hg, W)
-        wy = origin[1] + sin * self.plane_forward + cos * self.plane_left
+        wx = (origin[0] + cos * self.plane_forward) - sin * self.plane_left  # (S, Hg, W)
+        wy = (origin[1] + sin * self.plane_forward) + cos * self.plane_left
         labels = np.take(self.texture.labels, self.texture.cells(wx, wy))  # (S, Hg, W) uint8
         labels.reshape(-1)[self.plane_off_ground] = HAZE_LABEL  # beyond max depth: haze
         # a pixel's S sample labels form one code; a per-row table maps codes to mean colours
@@ -246,10 +248,11 @@ class FrontCamera:
         return rgb
 
     def _column_hits(self, start: np.ndarray, end: np.ndarray, sizes: np.ndarray, first: np.ndarray,
-                     origin: np.ndarray, heading: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Where each pixel column's ground-plane ray meets each prism: (W, P) forward
-        depths [m] at which it enters (inf: it misses) and leaves (-inf: it misses), and
-        the edge (row of ``start``) it enters through (meaningful only where it enters).
+                     origin: np.ndarray, heading: float) -> tuple[np.ndarray, ...]:
+        """Where pixel columns' ground-plane rays meet the prisms, for the (column, prism)
+        pairs that can meet: (K,) column, prism, forward depth [m] at which the ray enters
+        (inf: it misses) and leaves (-inf: it misses), and the edge (row of ``start``) it
+        enters through (meaningful only where it enters). Pairs not listed miss.
 
         The depths are :func:`coopdrive.geometry.ray_hits`' entry by entry, computed only
         for the columns that can see a prism: a prism whose vertices are all at least
@@ -288,11 +291,7 @@ class FrontCamera:
         leave = np.maximum.reduceat(np.where(np.isfinite(depth), depth, -np.inf), group)
         # the wall the column enters through: its colour (shade by the sun; rears tinted)
         entry = np.maximum.reduceat(np.where(depth == enter[test_pair], test_edge, -1), group)
-        z_in = np.full((n_cols, n_prisms), np.inf)
-        z_out = np.full((n_cols, n_prisms), -np.inf)
-        entry_edge = np.zeros((n_cols, n_prisms), dtype=np.int64)
-        z_in[pair_col, pair_prism], z_out[pair_col, pair_prism], entry_edge[pair_col, pair_prism] = enter, leave, entry
-        return z_in, z_out, entry_edge
+        return pair_col, pair_prism, enter, leave, entry
 
     def _draw_prisms(self, img, instance, start, sizes, heights, rgb, owner, rear, origin, heading) -> None:
         """Paint the prisms (as :meth:`_prisms` gives them) into the packed frame ``img``
@@ -303,7 +302,7 @@ class FrontCamera:
         nxt = np.arange(1, len(start) + 1)
         nxt[first + sizes - 1] = first  # each polygon's last vertex closes onto its first
         end = start[nxt]
-        z_in, z_out, entry_edge = self._column_hits(start, end, sizes, first, origin, heading)
+        col, prism, z_in, z_out, entry_edge = self._column_hits(start, end, sizes, first, origin, heading)
         edge = end - start
         normal = np.stack([edge[:, 1], -edge[:, 0]], axis=1)  # outward for counter-clockwise polygons
         # the Euclidean norm exactly as np.linalg.norm computes it, without its overhead
@@ -314,43 +313,50 @@ class FrontCamera:
         is_rear = local_edge == rear[edge_owner]
         edge_rgb[is_rear] *= TAIL_TINT
 
+        # from here on, only the (column, prism) pairs where the column's ray enters the prism
+        hit = np.isfinite(z_in) & (z_in <= c.max_depth_m)
+        if not hit.any():
+            return
+        col, prism, z_in, z_out, entry_edge = col[hit], prism[hit], z_in[hit], z_out[hit], entry_edge[hit]
         cam_h, f, cy = c.mount_height_m, self.focal_px, self.cy
-        hit = np.isfinite(z_in) & (z_in <= c.max_depth_m)  # (W, P)
-        zi = np.where(hit, np.maximum(z_in, NEAR_M), 1.0)
-        zo = np.where(hit, np.maximum(z_out, NEAR_M), 1.0)
-        h = heights[None, :]  # (1, P)
+        zi, zo = np.maximum(z_in, NEAR_M), np.maximum(z_out, NEAR_M)
+        h = heights[prism]
         # pixel row r (centre at normalised yn_r = (r + 0.5 - cy) / f) shows the prism when
         # yn_top <= yn_r <= yn_bottom: from the wall's foot up to its top, or to a roof's far edge
         yn_wall_top = (cam_h - h) / zi
         yn_top = np.where(h < cam_h, (cam_h - h) / zo, yn_wall_top)
-        r_lo = np.ceil(np.clip(yn_top * f + cy - 0.5, -1, c.height)).astype(np.int64)  # (W, P)
-        r_hi = np.floor(np.clip(cam_h / zi * f + cy - 0.5, -1, c.height)).astype(np.int64) + 1
-        r_wall = np.ceil(np.clip(yn_wall_top * f + cy - 0.5, -1, c.height)).astype(np.int64)
-        # per column, prisms by depth rank (nearest first); a rank whose prism the column
-        # misses covers no row (lo = H)
-        n_cols, n_prisms, n_rows = len(self.col_dirs), len(sizes), c.height
-        order = np.argsort(np.where(hit, zi, np.inf), axis=1, kind="stable")  # (W, P)
-        lo = np.where(np.take_along_axis(hit, order, axis=1), np.take_along_axis(r_lo, order, axis=1), n_rows)
-        lo = np.maximum(lo, 0)  # rows above the image are not drawn
-        hi = np.minimum(np.take_along_axis(r_hi, order, axis=1), n_rows)  # (W, P) by rank
+        n_cols, n_rows = len(self.col_dirs), c.height
+        r_lo = np.ceil(np.clip(yn_top * f + cy - 0.5, -1, n_rows)).astype(np.int64)
+        r_hi = np.floor(np.clip(cam_h / zi * f + cy - 0.5, -1, n_rows)).astype(np.int64) + 1
+        r_wall = np.ceil(np.clip(yn_wall_top * f + cy - 0.5, -1, n_rows)).astype(np.int64)
+        # per column, prisms by depth rank: nearest first, ties by prism index
+        order = np.lexsort((prism, zi, col))
+        col, prism, zi, entry_edge = col[order], prism[order], zi[order], entry_edge[order]
+        lo = np.maximum(r_lo[order], 0)  # rows above the image are not drawn
+        hi = np.minimum(r_hi[order], n_rows)
+        split = r_wall[order]  # rows above it show the roof
         # Painter's algorithm (far to near, nearer overwrites) in closed form: a nearer
         # prism's foot row is never above a farther one's (r_hi falls as the entry depth
         # grows), so in each column a prism shows from its top row down to its foot or to
-        # the top of the nearest prism in front of it, whichever comes first.
-        in_front_top = np.empty_like(lo)
-        in_front_top[:, 0] = n_rows
-        np.minimum.accumulate(lo[:, :-1], axis=1, out=in_front_top[:, 1:])
+        # the top of the nearest prism in front of it, whichever comes first. That top is
+        # a running minimum of lo over the column's earlier ranks (H for its first rank),
+        # run over all columns at once by offsetting each column's values below the last's.
+        shifted = np.empty_like(lo)
+        shifted[0], shifted[1:] = n_rows, lo[:-1]
+        shifted[np.flatnonzero(col[1:] != col[:-1]) + 1] = n_rows
+        offset = (n_cols - col) * (n_rows + 1)
+        in_front_top = np.minimum.accumulate(shifted + offset) - offset
         shown_hi = np.minimum(hi, in_front_top)
-        split = np.take_along_axis(r_wall, order, axis=1)  # rows above it show the roof
         # each shown (column, prism) is two row intervals, roof [lo, split) and wall
         # [split, shown_hi), either possibly empty
-        starts = np.stack([lo, np.maximum(lo, split)])  # (2, W, P): roof, wall
-        ends = np.stack([np.minimum(split, shown_hi), shown_hi])
-        drawn = starts < ends
-        is_wall, col, rank = np.nonzero(drawn)  # the M intervals drawn
-        if len(col) == 0:
+        starts = np.concatenate([lo, np.maximum(lo, split)])  # roof intervals, then wall ones
+        ends = np.concatenate([np.minimum(split, shown_hi), shown_hi])
+        drawn = np.flatnonzero(starts < ends)  # the M intervals drawn
+        if len(drawn) == 0:
             return
-        prism = order[col, rank]
+        is_wall = drawn >= len(lo)
+        pair = drawn - is_wall * len(lo)  # the (column, prism) of each interval
+        col, prism = col[pair], prism[pair]
         # the intervals of one column are disjoint, so their start rows differ, and so do
         # their end rows: a cumulative sum over rows of +label at each start and -label at
         # each end is, per pixel, the label (1..M) of the interval it shows, or 0
@@ -362,10 +368,10 @@ class FrontCamera:
         pixel = np.flatnonzero(code)
         interval = code[pixel] - 1
         # colours per interval, hazed by the prism's entry depth in that column
-        haze = (HAZE_MAX * np.clip(zi[col, prism] / c.max_depth_m, 0.0, 1.0) ** 1.5)[:, None]  # (M, 1)
+        haze = (HAZE_MAX * np.clip(zi[pair] / c.max_depth_m, 0.0, 1.0) ** 1.5)[:, None]  # (M, 1)
         roof = np.minimum(rgb[prism] * TOP_BRIGHTEN, 255.0)
-        wall = np.minimum(edge_rgb[np.maximum(entry_edge[col, prism], 0)], 255.0)
-        colour = np.where(is_wall[:, None] == 1, wall, roof) * (1 - haze) + HAZE_RGB * haze  # (M, 3)
+        wall = np.minimum(edge_rgb[np.maximum(entry_edge[pair], 0)], 255.0)
+        colour = np.where(is_wall[:, None], wall, roof) * (1 - haze) + HAZE_RGB * haze  # (M, 3)
         # flat views of the frame and the instances (reshape raises rather than copy)
         np.reshape(img, -1, copy=False)[pixel] = _pack_rgb(_to_pixels(colour))[interval]
         np.reshape(instance, -1, copy=False)[pixel] = owner[prism][interval]

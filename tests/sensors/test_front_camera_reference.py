@@ -35,7 +35,8 @@ def _scene(seed: int):
 
 
 def _dense_hits(camera, start, sizes, origin, heading):
-    """(W, P) entry depth, exit depth and entry edge from every column against every edge."""
+    """(W, P) entry depth, exit depth and entry edge from every column against every edge,
+    as the camera computed them before testing only the columns that can see a prism."""
     first = np.cumsum(sizes) - sizes
     nxt = np.arange(1, len(start) + 1)
     nxt[first + sizes - 1] = first
@@ -51,6 +52,7 @@ def test_column_hits_equal_every_column_against_every_edge(seed):
     snap, occluders, _ = _scene(seed)
     camera = FrontCamera(CameraConfig(max_depth_m=80.0), None, occluders)
     rng = np.random.default_rng(100 + seed)
+    hits = 0
     for _ in range(6):  # poses inside the street, some next to (or inside) a box
         origin = snap.position[rng.integers(len(snap))] + rng.normal(scale=3.0, size=2)
         heading = float(rng.uniform(-np.pi, np.pi))
@@ -58,11 +60,16 @@ def test_column_hits_equal_every_column_against_every_edge(seed):
         if len(sizes) == 0:
             continue
         z_in, z_out, entry, first, end = _dense_hits(camera, start, sizes, origin, heading)
-        got = camera._column_hits(start, end, sizes, first, origin, heading)
-        np.testing.assert_array_equal(got[0], z_in)
-        np.testing.assert_array_equal(got[1], z_out)
-        entered = np.isfinite(z_in)
-        np.testing.assert_array_equal(got[2][entered], entry[entered])
+        col, prism, enter, leave, through = camera._column_hits(start, end, sizes, first, origin, heading)
+        tested = np.zeros(z_in.shape, dtype=bool)
+        tested[col, prism] = True
+        assert np.isinf(z_in[~tested]).all()  # the pairs left out all miss
+        np.testing.assert_array_equal(enter, z_in[col, prism])
+        np.testing.assert_array_equal(leave, z_out[col, prism])
+        entered = np.isfinite(enter)
+        np.testing.assert_array_equal(through[entered], entry[col, prism][entered])
+        hits += int(entered.sum())
+    assert hits > 100
 
 
 # sha256 of image + instance bytes for _scene(seed) seen from road user 0, 3 and 7; drawn
