@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from coopdrive.geometry import EPS, polygon_area, rotate, unit
+from coopdrive.geometry import EPS, polygon_area, unit
 from coopdrive.sensors.config import CameraConfig
 from coopdrive.sensors.ground import GroundLabel, GroundTexture
 from coopdrive.sim.truth import GroundMap, ObjectClass, Occluder, Snapshot
@@ -260,16 +260,21 @@ class FrontCamera:
         one pixel outside their column span (exact to ~1e-6 px here) cannot meet it.
         """
         n_cols, n_prisms = len(self.col_dirs), len(sizes)
-        dirs = rotate(self.col_dirs, heading)  # (W, 2) world; ray parameter = forward depth
         cos, sin = np.cos(heading), np.sin(heading)
+        # the column rays in the world, rows x and y (geometry.rotate's arithmetic); the
+        # ray parameter is the forward depth
+        ahead_x, ahead_y = self.col_dirs.T
+        dirs = np.empty((2, n_cols))
+        dirs[0] = cos * ahead_x - sin * ahead_y
+        dirs[1] = sin * ahead_x + cos * ahead_y
         rel = start - np.asarray(origin, dtype=np.float64)  # (E, 2) vertices from the camera
         fwd, left = cos * rel[:, 0] + sin * rel[:, 1], cos * rel[:, 1] - sin * rel[:, 0]
         vertex_col = (self.cx - 0.5) - self.focal_px * left / np.maximum(fwd, NEAR_M)  # ray column through it
         ahead = np.minimum.reduceat(fwd, first) >= NEAR_M  # (P,) the span is valid
         col_lo = np.where(ahead, np.floor(np.minimum.reduceat(vertex_col, first)) - 1, 0)
         col_hi = np.where(ahead, np.ceil(np.maximum.reduceat(vertex_col, first)) + 1, n_cols - 1)
-        col_lo = np.clip(col_lo, 0, n_cols - 1).astype(np.int64)
-        col_hi = np.clip(col_hi, 0, n_cols - 1).astype(np.int64)
+        col_lo = np.minimum(np.maximum(col_lo, 0), n_cols - 1).astype(np.int64)
+        col_hi = np.minimum(np.maximum(col_hi, 0), n_cols - 1).astype(np.int64)
         # the (prism, column) pairs to test, prism by prism, and the edges of each pair
         n_span = col_hi - col_lo + 1  # (P,) >= 1
         pair_prism = np.repeat(np.arange(n_prisms), n_span)
@@ -279,10 +284,12 @@ class FrontCamera:
         test_pair = np.repeat(np.arange(len(pair_prism)), n_edges)
         test_edge = np.arange(len(test_pair)) - np.repeat(group - first[pair_prism], n_edges)
         # ray_hits term for term: e = end - start, q = start - origin, d = the column's ray
-        e = end - start
-        q_cross_e = rel[:, 0] * e[:, 1] - rel[:, 1] * e[:, 0]
-        dx, dy = dirs[pair_col[test_pair]].T
-        ex, ey, qx, qy, qe = e[test_edge, 0], e[test_edge, 1], rel[test_edge, 0], rel[test_edge, 1], q_cross_e[test_edge]
+        terms = np.empty((5, len(start)))  # per edge: e (x, y), q (x, y), q x e
+        np.subtract(end, start, out=terms[0:2].T)
+        terms[2:4] = rel.T
+        terms[4] = terms[2] * terms[1] - terms[3] * terms[0]
+        dx, dy = np.take(dirs, pair_col[test_pair], axis=1)
+        ex, ey, qx, qy, qe = np.take(terms, test_edge, axis=1)
         denom = dx * ey - dy * ex
         denom = np.where(np.abs(denom) > EPS, denom, np.nan)  # parallel: no crossing
         depth, u = qe / denom, (qx * dy - qy * dx) / denom
