@@ -7,12 +7,15 @@ camera. One frame is:
    ground at a fixed point of the camera frame, precomputed once; per frame those points
    go to the world and look up the :class:`GroundTexture` (road, lane lines, crosswalks);
 2. boxes: road users and static occluders are upright prisms. One ground-plane ray per
-   column meets their walls (``geometry.ray_hits``); a prism entered at forward depth
-   ``z_in`` and left at ``z_out`` covers, in that column, the pixels whose ray hits its
-   near wall (from the ground up to its height) or, when lower than the camera, its top
-   (out to ``z_out``). Footprints do not overlap, so along a column the prism entered
-   first is in front: a per-pixel argmin over ``z_in`` is an exact depth test, and
-   nothing behind a building or a truck reaches the image;
+   column meets their walls (``geometry.ray_hits``' arithmetic, for the columns within
+   a prism's bearings); a prism entered at forward depth ``z_in`` and left at ``z_out``
+   covers, in that column, the pixels whose ray hits its near wall (from the ground up
+   to its height) or, when lower than the camera, its top (out to ``z_out``).
+   Footprints do not overlap, so along a column the prism entered first is in front,
+   and a nearer prism's foot is never above a farther one's: each prism shows from its
+   top down to its foot or to the top of the nearest prism in front of it (an exact
+   depth test, painted as row intervals), and nothing behind a building or a truck
+   reaches the image;
 3. shading: walls by a fixed sun direction, vehicle rears tinted (tail lights), tops
    brighter, everything hazed with depth.
 
@@ -149,8 +152,9 @@ class FrontCamera:
         self.code_row_offset = (np.arange(hg) * n_lab ** n_s)[:, None]  # (Hg, 1)
         self.ground_above = self.row_yn[r0:] <= 0  # (Hg,) the horizon row's upper half is sky
         # per frame the samples are read one sub-pixel plane at a time, (S, Hg, W) each
-        # contiguous, and a frame is assembled in uint8: every colour a pixel can get is
-        # rounded once here (as the float frame used to be at its end), not per frame
+        # contiguous, and a frame is assembled from packed 4-byte pixels: every ground and
+        # sky colour is rounded to uint8 once here (as the float frame used to be at its
+        # end), not per frame
         # a sample's forward offset depends on its row only: (S, Hg, 1), so cos and sin
         # multiply it once per row (the same products, broadcast along the row)
         self.plane_forward = np.ascontiguousarray(self.g_forward.transpose(2, 0, 1)[:, :, :1])
