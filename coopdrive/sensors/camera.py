@@ -7,12 +7,15 @@ camera. One frame is:
    ground at a fixed point of the camera frame, precomputed once; per frame those points
    go to the world and look up the :class:`GroundTexture` (road, lane lines, crosswalks);
 2. boxes: road users and static occluders are upright prisms. One ground-plane ray per
-   column meets their walls (``geometry.ray_hits``); a prism entered at forward depth
-   ``z_in`` and left at ``z_out`` covers, in that column, the pixels whose ray hits its
-   near wall (from the ground up to its height) or, when lower than the camera, its top
-   (out to ``z_out``). Footprints do not overlap, so along a column the prism entered
-   first is in front: a per-pixel argmin over ``z_in`` is an exact depth test, and
-   nothing behind a building or a truck reaches the image;
+   column meets their walls (``geometry.ray_hits``' arithmetic, for the columns within
+   a prism's bearings); a prism entered at forward depth ``z_in`` and left at ``z_out``
+   covers, in that column, the pixels whose ray hits its near wall (from the ground up
+   to its height) or, when lower than the camera, its top (out to ``z_out``).
+   Footprints do not overlap, so along a column the prism entered first is in front,
+   and a nearer prism's foot is never above a farther one's: each prism shows from its
+   top down to its foot or to the top of the nearest prism in front of it (an exact
+   depth test, painted as row intervals), and nothing behind a building or a truck
+   reaches the image;
 3. shading: walls by a fixed sun direction, vehicle rears tinted (tail lights), tops
    brighter, everything hazed with depth.
 
@@ -26,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from coopdrive.geometry import polygon_area, ray_hits, rotate, unit, world_to_frame
+from coopdrive.geometry import EPS, polygon_area, unit
 from coopdrive.sensors.config import CameraConfig
 from coopdrive.sensors.ground import GroundLabel, GroundTexture
 from coopdrive.sim.truth import GroundMap, ObjectClass, Occluder, Snapshot
@@ -46,6 +49,9 @@ CYCLIST_RGB = (240, 210, 40)
 OTHER_RGB = (160, 100, 60)
 OCCLUDER_RGB = {"building": (150, 138, 124), "parked_truck": (225, 225, 228), "wall": (125, 120, 115)}
 OCCLUDER_DEFAULT_RGB = (140, 140, 140)
+# colour by class index: vehicles (row 0, overwritten by car/truck colour), pedestrians,
+# cyclists, then every other class
+_KIND_RGB = np.array([CAR_RGB[0], PEDESTRIAN_RGB, CYCLIST_RGB, OTHER_RGB], dtype=np.float64)
 TAIL_TINT = np.array([1.35, 0.45, 0.45])  # multiplies a vehicle's rear wall colour [-]
 TOP_BRIGHTEN = 1.15  # multiplies the colour of a prism's top [-]
 SUN_DIR = unit(np.deg2rad(-60.0))  # walls facing south-south-east are lit [unit vector]
@@ -64,6 +70,19 @@ class CameraFrame:
     instance: np.ndarray  # (H, W) int32: Snapshot row of the road user seen, -1 ground/sky, -2 static occluder
     pixel_count: np.ndarray  # (N,) int64 pixels showing each road user
     visible: np.ndarray  # (N,) bool: pixel_count >= min_visible_pixels (the camera's own ego: False)
+
+
+def _to_pixels(rgb: np.ndarray) -> np.ndarray:
+    """Float RGB -> uint8, rounded to nearest (half to even) and clipped to 0..255."""
+    return np.clip(np.rint(rgb), 0, 255).astype(np.uint8)
+
+
+def _pack_rgb(rgb: np.ndarray) -> np.ndarray:
+    """(..., 3) uint8 RGB -> (...) little-endian uint32 with R in the first byte: a frame
+    is filled one 4-byte pixel at a time and unpacked to channels once at the end."""
+    packed = np.zeros(rgb.shape[:-1] + (4,), dtype=np.uint8)
+    packed[..., :3] = rgb
+    return packed.view("<u4")[..., 0]
 
 
 class FrontCamera:
@@ -90,6 +109,11 @@ class FrontCamera:
         self.occluder_heights = np.array([o.height for o in occluders], dtype=np.float64)
         self.occluder_rgb = np.array([OCCLUDER_RGB.get(o.kind, OCCLUDER_DEFAULT_RGB) for o in occluders],
                                      dtype=np.float64).reshape(-1, 3)
+        # all occluder vertices in one array, and which occluder each belongs to
+        self.occluder_sizes = np.array([len(p) for p in self.occluder_polys], dtype=np.int64)
+        self.occluder_vertices = np.concatenate(self.occluder_polys).reshape(-1, 2) if occluders else np.zeros((0, 2))
+        self.occluder_vertex_owner = np.repeat(np.arange(len(self.occluder_polys)), self.occluder_sizes)
+        self.occluder_first = np.r_[0, np.cumsum(self.occluder_sizes)[:-1]].astype(np.int64)
 
     # ------------------------------------------------------------------ static precomputation
     def _init_ground_samples(self) -> None:
@@ -127,12 +151,23 @@ class FrontCamera:
         self.code_lut = row_pal[:, digits].mean(axis=2).reshape(-1, 3)  # (Hg * codes, 3)
         self.code_row_offset = (np.arange(hg) * n_lab ** n_s)[:, None]  # (Hg, 1)
         self.ground_above = self.row_yn[r0:] <= 0  # (Hg,) the horizon row's upper half is sky
+        # per frame the samples are read one sub-pixel plane at a time, (S, Hg, W) each
+        # contiguous, and a frame is assembled from packed 4-byte pixels: every ground and
+        # sky colour is rounded to uint8 once here (as the float frame used to be at its
+        # end), not per frame
+        # a sample's forward offset depends on its row only: (S, Hg, 1), so cos and sin
+        # multiply it once per row (the same products, broadcast along the row)
+        self.plane_forward = np.ascontiguousarray(self.g_forward.transpose(2, 0, 1)[:, :, :1])
+        self.plane_left = np.ascontiguousarray(self.g_left.transpose(2, 0, 1))
+        self.plane_off_ground = np.flatnonzero(~self.g_on.transpose(2, 0, 1))  # flat sample indices
+        self.code_lut_rgbx = _pack_rgb(_to_pixels(self.code_lut))  # (Hg * codes,)
 
     def _init_sky(self) -> None:
         c = self.config
         t = np.clip((np.arange(c.height) + 0.5) / max(self.cy, 1.0), 0.0, 1.0)[:, None]  # 0 top .. 1 horizon
         sky = SKY_TOP_RGB[None] * (1 - t) + SKY_HORIZON_RGB[None] * t  # (H, 3)
         self.sky = np.broadcast_to(sky[:, None, :], (c.height, c.width, 3)).astype(np.float64)
+        self.sky_rgbx = _pack_rgb(_to_pixels(self.sky))  # (H, W)
 
     # ------------------------------------------------------------------ per frame
     def camera_pose(self, snapshot: Snapshot, ego_row: int) -> tuple[np.ndarray, float]:
@@ -149,122 +184,205 @@ class FrontCamera:
                     exclude_row: int = -1) -> CameraFrame:
         """The frame from a camera at ``origin`` (2,) [m] looking along ``heading`` [rad]."""
         c = self.config
-        img = self.sky.copy()  # (H, W, 3) float
+        img = self.sky_rgbx.copy()  # (H, W) packed pixels
         img[self.ground_row0:] = self._ground(origin, heading)
         instance = np.full((c.height, c.width), -1, dtype=np.int32)
-        polys, heights, rgb, owner, rear = self._prisms(snapshot, exclude_row)
-        keep = self._cull(polys, origin, heading)
-        if keep:
-            self._draw_prisms(img, instance, [polys[i] for i in keep], heights[keep], rgb[keep],
-                              owner[keep], rear[keep], origin, heading)
+        prisms = self._prisms(snapshot, exclude_row, origin, heading)
+        if len(prisms[1]):
+            self._draw_prisms(img, instance, *prisms, origin, heading)
         n = len(snapshot)
         rows = instance[instance >= 0]
         count = np.bincount(rows, minlength=n)[:n].astype(np.int64) if n else np.zeros(0, dtype=np.int64)
-        image = np.clip(np.rint(img), 0, 255).astype(np.uint8).transpose(2, 0, 1)
-        return CameraFrame(np.ascontiguousarray(image), instance, count, count >= c.min_visible_pixels)
+        image = np.ascontiguousarray(img.view(np.uint8).reshape(c.height, c.width, 4)[..., :3].transpose(2, 0, 1))
+        return CameraFrame(image, instance, count, count >= c.min_visible_pixels)
 
     def _ground(self, origin: np.ndarray, heading: float) -> np.ndarray:
-        """(Hg, W, 3) ground colours below the horizon."""
+        """(Hg, W) packed ground colours (see ``_pack_rgb``) below the horizon."""
         cos, sin = np.cos(heading), np.sin(heading)
-        wx = origin[0] + cos * self.g_forward - sin * self.g_left
-        wy = origin[1] + sin * self.g_forward + cos * self.g_left
-        labels = np.where(self.g_on, self.texture.lookup(wx, wy), HAZE_LABEL)  # (Hg, W, S) uint8
+        wx = (origin[0] + cos * self.plane_forward) - sin * self.plane_left  # (S, Hg, W)
+        wy = (origin[1] + sin * self.plane_forward) + cos * self.plane_left
+        labels = np.take(self.texture.labels, self.texture.cells(wx, wy))  # (S, Hg, W) uint8
+        labels.reshape(-1)[self.plane_off_ground] = HAZE_LABEL  # beyond max depth: haze
         # a pixel's S sample labels form one code; a per-row table maps codes to mean colours
-        code = labels.astype(np.intp) @ self.code_weights  # (Hg, W)
-        ground = np.take(self.code_lut, code + self.code_row_offset, axis=0)  # (Hg, W, 3)
-        ground[self.ground_above] = self.sky[self.ground_row0:][self.ground_above]
+        code = self.code_row_offset + labels[0]
+        for plane, weight in zip(labels[1:], self.code_weights[1:]):
+            code += plane * weight  # weight is an intp scalar: no uint8 overflow
+        ground = np.take(self.code_lut_rgbx, code)  # (Hg, W)
+        ground[self.ground_above] = self.sky_rgbx[self.ground_row0:][self.ground_above]
         return ground
 
-    def _prisms(self, snapshot: Snapshot, exclude_row: int):
-        """Footprints, heights, colours, owners (row or -2) and rear-edge index of all prisms."""
-        rows = [i for i in range(len(snapshot)) if i != exclude_row]
-        corners = snapshot.corners()
-        polys = [corners[i] for i in rows] + self.occluder_polys
-        heights = np.concatenate([snapshot.height[rows], self.occluder_heights])
-        rgb = np.concatenate([self._user_rgb(snapshot, np.asarray(rows, dtype=np.int64)),
-                              self.occluder_rgb]).reshape(-1, 3)
-        owner = np.concatenate([np.asarray(rows, dtype=np.int64), np.full(len(self.occluder_polys), -2)])
+    def _prisms(self, snapshot: Snapshot, exclude_row: int, origin: np.ndarray, heading: float):
+        """The prisms with some part ahead of the camera and within max depth, road users
+        (in row order) then occluders: (E, 2) footprint vertices, (P,) vertex counts,
+        heights, (P, 3) colours, owners (row or -2) and rear-edge index (-1: none)."""
+        users = np.flatnonzero(np.arange(len(snapshot)) != exclude_row)
+        corners = snapshot.corners()[users]  # (U, 4, 2)
+        # forward distance of every vertex (the x of world_to_frame, written out)
+        cos, sin = np.cos(heading), np.sin(heading)
+        d = corners - origin
+        fwd = cos * d[..., 0] + sin * d[..., 1]  # (U, 4)
+        keep = (fwd.max(axis=1) > NEAR_M) & (fwd.min(axis=1) < self.config.max_depth_m)
+        users, corners = users[keep], corners[keep]
+        keep = np.zeros(len(self.occluder_polys), dtype=bool)
+        if len(keep):
+            d = self.occluder_vertices - origin
+            fwd = cos * d[:, 0] + sin * d[:, 1]
+            keep = ((np.maximum.reduceat(fwd, self.occluder_first) > NEAR_M)
+                    & (np.minimum.reduceat(fwd, self.occluder_first) < self.config.max_depth_m))
+        occ = np.flatnonzero(keep)
+        vertices = np.concatenate([corners.reshape(-1, 2), self.occluder_vertices[keep[self.occluder_vertex_owner]]])
+        sizes = np.concatenate([np.full(len(users), 4, dtype=np.int64), self.occluder_sizes[occ]])
+        heights = np.concatenate([snapshot.height[users], self.occluder_heights[occ]])
+        rgb = np.concatenate([self._user_rgb(snapshot, users), self.occluder_rgb[occ]]).reshape(-1, 3)
+        owner = np.concatenate([users.astype(np.int64), np.full(len(occ), -2, dtype=np.int64)])
         # corners go FL, RL, RR, FR: edge 1 (RL -> RR) is a road user's rear; occluders have none
-        is_vehicle = snapshot.classes[rows] == ObjectClass.VEHICLE
-        rear = np.concatenate([np.where(is_vehicle, 1, -1), np.full(len(self.occluder_polys), -1)]).astype(np.int64)
-        return polys, heights, rgb, owner, rear
+        is_vehicle = snapshot.classes[users] == ObjectClass.VEHICLE
+        rear = np.concatenate([np.where(is_vehicle, 1, -1), np.full(len(occ), -1)]).astype(np.int64)
+        return vertices, sizes, heights, rgb, owner, rear
 
     @staticmethod
     def _user_rgb(snapshot: Snapshot, rows: np.ndarray) -> np.ndarray:
+        """(len(rows), 3) colours: cars by id, trucks, pedestrians, cyclists, anything else."""
         cls = snapshot.classes[rows]
-        rgb = CAR_RGB[snapshot.ids[rows] % len(CAR_RGB)].copy()
-        rgb[(cls == ObjectClass.VEHICLE) & (snapshot.length[rows] >= TRUCK_MIN_LENGTH_M)] = TRUCK_RGB
-        rgb[cls == ObjectClass.PEDESTRIAN] = PEDESTRIAN_RGB
-        rgb[cls == ObjectClass.CYCLIST] = CYCLIST_RGB
-        rgb[(cls != ObjectClass.VEHICLE) & (cls != ObjectClass.PEDESTRIAN) & (cls != ObjectClass.CYCLIST)] = OTHER_RGB
+        kind = np.where((cls >= ObjectClass.VEHICLE) & (cls <= ObjectClass.CYCLIST), cls, len(_KIND_RGB) - 1)
+        rgb = _KIND_RGB[kind]
+        car = np.flatnonzero(cls == ObjectClass.VEHICLE)
+        rgb[car] = np.where((snapshot.length[rows[car]] >= TRUCK_MIN_LENGTH_M)[:, None], TRUCK_RGB,
+                            CAR_RGB[snapshot.ids[rows[car]] % len(CAR_RGB)])
         return rgb
 
-    def _cull(self, polys: list[np.ndarray], origin: np.ndarray, heading: float) -> list[int]:
-        """Indices of prisms with some part ahead of the camera and within max depth."""
-        if not polys:
-            return []
-        sizes = np.array([len(p) for p in polys])
-        local = world_to_frame(np.concatenate(polys), origin, heading)  # (V, 2)
-        fwd = np.maximum.reduceat(local[:, 0], np.r_[0, np.cumsum(sizes)[:-1]])
-        near = np.minimum.reduceat(local[:, 0], np.r_[0, np.cumsum(sizes)[:-1]])
-        return [i for i in range(len(polys)) if fwd[i] > NEAR_M and near[i] < self.config.max_depth_m]
+    def _column_hits(self, start: np.ndarray, end: np.ndarray, sizes: np.ndarray, first: np.ndarray,
+                     origin: np.ndarray, heading: float) -> tuple[np.ndarray, ...]:
+        """Where pixel columns' ground-plane rays meet the prisms, for the (column, prism)
+        pairs that can meet: (K,) column, prism, forward depth [m] at which the ray enters
+        (inf: it misses) and leaves (-inf: it misses), and the edge (row of ``start``) it
+        enters through (meaningful only where it enters). Pairs not listed miss.
 
-    def _draw_prisms(self, img, instance, polys, heights, rgb, owner, rear, origin, heading) -> None:
+        The depths are :func:`coopdrive.geometry.ray_hits`' entry by entry, computed only
+        for the columns that can see a prism: a prism whose vertices are all at least
+        ``NEAR_M`` ahead lies within the wedge of its vertices' bearings, so columns over
+        one pixel outside their column span (exact to ~1e-6 px here) cannot meet it.
+        """
+        n_cols, n_prisms = len(self.col_dirs), len(sizes)
+        cos, sin = np.cos(heading), np.sin(heading)
+        # the column rays in the world, rows x and y (geometry.rotate's arithmetic); the
+        # ray parameter is the forward depth
+        ahead_x, ahead_y = self.col_dirs.T
+        dirs = np.empty((2, n_cols))
+        dirs[0] = cos * ahead_x - sin * ahead_y
+        dirs[1] = sin * ahead_x + cos * ahead_y
+        rel = start - np.asarray(origin, dtype=np.float64)  # (E, 2) vertices from the camera
+        fwd, left = cos * rel[:, 0] + sin * rel[:, 1], cos * rel[:, 1] - sin * rel[:, 0]
+        vertex_col = (self.cx - 0.5) - self.focal_px * left / np.maximum(fwd, NEAR_M)  # ray column through it
+        ahead = np.minimum.reduceat(fwd, first) >= NEAR_M  # (P,) the span is valid
+        col_lo = np.where(ahead, np.floor(np.minimum.reduceat(vertex_col, first)) - 1, 0)
+        col_hi = np.where(ahead, np.ceil(np.maximum.reduceat(vertex_col, first)) + 1, n_cols - 1)
+        col_lo = np.minimum(np.maximum(col_lo, 0), n_cols - 1).astype(np.int64)
+        col_hi = np.minimum(np.maximum(col_hi, 0), n_cols - 1).astype(np.int64)
+        # the (prism, column) pairs to test, prism by prism, and the edges of each pair
+        n_span = col_hi - col_lo + 1  # (P,) >= 1
+        pair_prism = np.repeat(np.arange(n_prisms), n_span)
+        pair_col = np.arange(len(pair_prism)) - np.repeat(np.cumsum(n_span) - n_span - col_lo, n_span)
+        n_edges = sizes[pair_prism]
+        group = np.cumsum(n_edges) - n_edges  # first test of each pair
+        test_pair = np.repeat(np.arange(len(pair_prism)), n_edges)
+        test_edge = np.arange(len(test_pair)) - np.repeat(group - first[pair_prism], n_edges)
+        # ray_hits term for term: e = end - start, q = start - origin, d = the column's ray
+        terms = np.empty((5, len(start)))  # per edge: e (x, y), q (x, y), q x e
+        np.subtract(end, start, out=terms[0:2].T)
+        terms[2:4] = rel.T
+        terms[4] = terms[2] * terms[1] - terms[3] * terms[0]
+        dx, dy = np.take(dirs, pair_col[test_pair], axis=1)
+        ex, ey, qx, qy, qe = np.take(terms, test_edge, axis=1)
+        denom = dx * ey - dy * ex
+        denom = np.where(np.abs(denom) > EPS, denom, np.nan)  # parallel: no crossing
+        depth, u = qe / denom, (qx * dy - qy * dx) / denom
+        depth = np.where((depth >= 0.0) & (u >= 0.0) & (u <= 1.0), depth, np.inf)
+        enter = np.minimum.reduceat(depth, group)  # per pair
+        leave = np.maximum.reduceat(np.where(np.isfinite(depth), depth, -np.inf), group)
+        # the wall the column enters through: its colour (shade by the sun; rears tinted)
+        entry = np.maximum.reduceat(np.where(depth == enter[test_pair], test_edge, -1), group)
+        return pair_col, pair_prism, enter, leave, entry
+
+    def _draw_prisms(self, img, instance, start, sizes, heights, rgb, owner, rear, origin, heading) -> None:
+        """Paint the prisms (as :meth:`_prisms` gives them) into the packed frame ``img``
+        (H, W) and their owners into ``instance`` (H, W)."""
         c = self.config
-        sizes = np.array([len(p) for p in polys])
-        first = np.r_[0, np.cumsum(sizes)[:-1]]  # (P,) index of each prism's first edge
-        start = np.concatenate(polys)  # (E, 2)
-        edge_owner = np.repeat(np.arange(len(polys)), sizes)  # (E,) prism of each edge
+        first = np.cumsum(sizes) - sizes  # (P,) index of each prism's first edge
+        edge_owner = np.repeat(np.arange(len(sizes)), sizes)  # (E,) prism of each edge
         nxt = np.arange(1, len(start) + 1)
         nxt[first + sizes - 1] = first  # each polygon's last vertex closes onto its first
         end = start[nxt]
-        dirs = rotate(self.col_dirs, heading)  # (W, 2) world; ray parameter = forward depth
-        s = ray_hits(origin, dirs, start, end)  # (W, E)
-        z_in = np.minimum.reduceat(s, first, axis=1)  # (W, P)
-        z_out = np.maximum.reduceat(np.where(np.isfinite(s), s, -np.inf), first, axis=1)
-        # the wall the column enters through: its colour (shade by the sun; rears tinted)
-        entry = np.where(s == z_in[:, edge_owner], np.arange(len(start))[None, :], -1)
-        entry_edge = np.maximum.reduceat(entry, first, axis=1)  # (W, P)
+        col, prism, z_in, z_out, entry_edge = self._column_hits(start, end, sizes, first, origin, heading)
         edge = end - start
         normal = np.stack([edge[:, 1], -edge[:, 0]], axis=1)  # outward for counter-clockwise polygons
-        normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
+        # the Euclidean norm exactly as np.linalg.norm computes it, without its overhead
+        normal /= np.maximum(np.sqrt(np.add.reduce(normal * normal, axis=1, keepdims=True)), 1e-12)
         shade = AMBIENT + DIFFUSE * np.clip(normal @ SUN_DIR, 0.0, 1.0)  # (E,)
         edge_rgb = rgb[edge_owner] * shade[:, None]
         local_edge = np.arange(len(start)) - first[edge_owner]
         is_rear = local_edge == rear[edge_owner]
         edge_rgb[is_rear] *= TAIL_TINT
 
+        # from here on, only the (column, prism) pairs where the column's ray enters the prism
+        hit = np.isfinite(z_in) & (z_in <= c.max_depth_m)
+        if not hit.any():
+            return
+        col, prism, z_in, z_out, entry_edge = col[hit], prism[hit], z_in[hit], z_out[hit], entry_edge[hit]
         cam_h, f, cy = c.mount_height_m, self.focal_px, self.cy
-        hit = np.isfinite(z_in) & (z_in <= c.max_depth_m)  # (W, P)
-        zi = np.where(hit, np.maximum(z_in, NEAR_M), 1.0)
-        zo = np.where(hit, np.maximum(z_out, NEAR_M), 1.0)
-        h = heights[None, :]  # (1, P)
+        zi, zo = np.maximum(z_in, NEAR_M), np.maximum(z_out, NEAR_M)
+        h = heights[prism]
         # pixel row r (centre at normalised yn_r = (r + 0.5 - cy) / f) shows the prism when
         # yn_top <= yn_r <= yn_bottom: from the wall's foot up to its top, or to a roof's far edge
         yn_wall_top = (cam_h - h) / zi
         yn_top = np.where(h < cam_h, (cam_h - h) / zo, yn_wall_top)
-        r_lo = np.ceil(np.clip(yn_top * f + cy - 0.5, -1, c.height)).astype(np.int64)  # (W, P)
-        r_hi = np.floor(np.clip(cam_h / zi * f + cy - 0.5, -1, c.height)).astype(np.int64) + 1
-        r_wall = np.ceil(np.clip(yn_wall_top * f + cy - 0.5, -1, c.height)).astype(np.int64)
-        # painter's algorithm per column, far to near by entry depth: exact because
-        # footprints are disjoint; one pass per depth rank, not per prism
-        order = np.argsort(np.where(hit, zi, np.inf), axis=1, kind="stable")  # (W, P)
-        lo = np.where(np.take_along_axis(hit, order, axis=1), np.take_along_axis(r_lo, order, axis=1), c.height)
-        hi = np.take_along_axis(r_hi, order, axis=1)  # (W, P) by depth rank; lo = H: no pixel
-        rows = np.arange(c.height)[:, None]  # (H, 1)
-        front = np.full((c.height, c.width), -1, dtype=np.int64)
-        for k in range(int(hit.sum(axis=1).max()) - 1, -1, -1):
-            mask = (rows >= lo[:, k]) & (rows < hi[:, k])  # (H, W)
-            np.copyto(front, order[:, k], where=mask)
-        r, col = np.nonzero(front >= 0)
-        if r.size == 0:
+        n_cols, n_rows = len(self.col_dirs), c.height
+        r_lo = np.ceil(np.clip(yn_top * f + cy - 0.5, -1, n_rows)).astype(np.int64)
+        r_hi = np.floor(np.clip(cam_h / zi * f + cy - 0.5, -1, n_rows)).astype(np.int64) + 1
+        r_wall = np.ceil(np.clip(yn_wall_top * f + cy - 0.5, -1, n_rows)).astype(np.int64)
+        # per column, prisms by depth rank: nearest first, ties by prism index
+        order = np.lexsort((prism, zi, col))
+        col, prism, zi, entry_edge = col[order], prism[order], zi[order], entry_edge[order]
+        lo = np.maximum(r_lo[order], 0)  # rows above the image are not drawn
+        hi = np.minimum(r_hi[order], n_rows)
+        split = r_wall[order]  # rows above it show the roof
+        # Painter's algorithm (far to near, nearer overwrites) in closed form: a nearer
+        # prism's foot row is never above a farther one's (r_hi falls as the entry depth
+        # grows), so in each column a prism shows from its top row down to its foot or to
+        # the top of the nearest prism in front of it, whichever comes first. That top is
+        # a running minimum of lo over the column's earlier ranks (H for its first rank),
+        # run over all columns at once by offsetting each column's values below the last's.
+        shifted = np.empty_like(lo)
+        shifted[0], shifted[1:] = n_rows, lo[:-1]
+        shifted[np.flatnonzero(col[1:] != col[:-1]) + 1] = n_rows
+        offset = (n_cols - col) * (n_rows + 1)
+        in_front_top = np.minimum.accumulate(shifted + offset) - offset
+        shown_hi = np.minimum(hi, in_front_top)
+        # each shown (column, prism) is two row intervals, roof [lo, split) and wall
+        # [split, shown_hi), either possibly empty
+        starts = np.concatenate([lo, np.maximum(lo, split)])  # roof intervals, then wall ones
+        ends = np.concatenate([np.minimum(split, shown_hi), shown_hi])
+        drawn = np.flatnonzero(starts < ends)  # the M intervals drawn
+        if len(drawn) == 0:
             return
-        p = front[r, col]
-        # colours per (column, prism), hazed by entry depth, then gathered per pixel
-        haze = (HAZE_MAX * np.clip(zi / c.max_depth_m, 0.0, 1.0) ** 1.5)[..., None]  # (W, P, 1)
-        wall = edge_rgb[np.maximum(entry_edge, 0)]  # (W, P, 3)
-        roof = np.minimum(rgb * TOP_BRIGHTEN, 255.0)[None]  # (1, P, 3)
-        wall = np.minimum(wall, 255.0) * (1 - haze) + HAZE_RGB * haze
-        roof = roof * (1 - haze) + HAZE_RGB * haze
-        img[r, col] = np.where((r < r_wall[col, p])[:, None], roof[col, p], wall[col, p])
-        instance[r, col] = owner[p]
+        is_wall = drawn >= len(lo)
+        pair = drawn - is_wall * len(lo)  # the (column, prism) of each interval
+        col, prism = col[pair], prism[pair]
+        # the intervals of one column are disjoint, so their start rows differ, and so do
+        # their end rows: a cumulative sum over rows of +label at each start and -label at
+        # each end is, per pixel, the label (1..M) of the interval it shows, or 0
+        label = np.arange(1, len(col) + 1, dtype=np.int32)
+        events = np.zeros((n_rows + 1, n_cols), dtype=np.int32)
+        events[starts[drawn], col] = label
+        events[ends[drawn], col] -= label
+        code = np.cumsum(events[:n_rows], axis=0, dtype=np.int32).reshape(-1)  # (H * W,)
+        pixel = np.flatnonzero(code)
+        interval = code[pixel] - 1
+        # colours per interval, hazed by the prism's entry depth in that column
+        haze = (HAZE_MAX * np.clip(zi[pair] / c.max_depth_m, 0.0, 1.0) ** 1.5)[:, None]  # (M, 1)
+        roof = np.minimum(rgb[prism] * TOP_BRIGHTEN, 255.0)
+        wall = np.minimum(edge_rgb[np.maximum(entry_edge[pair], 0)], 255.0)
+        colour = np.where(is_wall[:, None], wall, roof) * (1 - haze) + HAZE_RGB * haze  # (M, 3)
+        # flat views of the frame and the instances (reshape raises rather than copy)
+        np.reshape(img, -1, copy=False)[pixel] = _pack_rgb(_to_pixels(colour))[interval]
+        np.reshape(instance, -1, copy=False)[pixel] = owner[prism][interval]
