@@ -96,10 +96,16 @@ class Route:
         """Route arc length [m] of a vehicle at ``lane_s`` on ``lane_index``, and the index of
         that road in the route (``hint`` = where to start looking); (-1, -1) if off route."""
         roads = self.roads
+        road = lane_index[:2]
         for k in range(max(hint, 0), len(roads)):
-            if roads[k] == lane_index[:2]:
-                return float(self.lane_start_s[k] + lane_s), k
+            if roads[k] == road:
+                return self._lane_start_list[k] + lane_s, k
         return -1.0, -1
+
+    @cached_property
+    def _lane_start_list(self) -> list[float]:
+        """``lane_start_s`` as Python floats: read per vehicle and frame, scalar indexing."""
+        return self.lane_start_s.tolist()
 
     def project(self, xy: np.ndarray) -> tuple[float, float]:
         """Arc length [m] and signed lateral offset [m] (left positive) of a world point."""

@@ -83,32 +83,39 @@ class FastLaneMixin:
         """highway-env's ``Vehicle.step`` (the same bicycle equations and action clipping),
         in scalar math: numpy on scalars costs more than the arithmetic itself."""
         self.clip_actions()
-        beta = math.atan(0.5 * math.tan(self.action["steering"]))
+        action = self.action
+        beta = math.atan(0.5 * math.tan(action["steering"]))
+        speed = self.speed
         h = self.heading + beta
-        self.position[0] += self.speed * math.cos(h) * dt
-        self.position[1] += self.speed * math.sin(h) * dt
+        position = self.position
+        x, y = position.tolist()
+        position[0] = x + speed * math.cos(h) * dt
+        position[1] = y + speed * math.sin(h) * dt
         if self.impact is not None:
             self.position += self.impact
             self.crashed = True
             self.impact = None
-        self.heading += self.speed * math.sin(beta) / self.half_wheelbase * dt
-        self.speed += self.action["acceleration"] * dt
+        self.heading += speed * math.sin(beta) / self.half_wheelbase * dt
+        self.speed = speed + action["acceleration"] * dt
         self.on_state_update()
 
     def on_state_update(self) -> None:
         if self.road is None:
             return
         lane = self.lane
-        s, lat = lane.local_coordinates(self.position)
+        position = self.position
+        s, lat = lane.local_coordinates(position)
         if not (0.0 <= s <= lane.length and abs(lat) <= lane.width_at(s) / 2 + ON_LANE_MARGIN_M):
             index = self._closest_candidate()
             if index != self.lane_index:
                 self.lane_index = index
                 self.lane = lane = self.road.network.get_lane(index)
-                s, lat = lane.local_coordinates(self.position)
-        self.lane_s, self.lane_lat = float(s), float(lat)
-        if self.itinerary is not None:
-            progress, k = self.itinerary.progress_on_lane(self.lane_index, self.lane_s, self.route_k)
+                s, lat = lane.local_coordinates(position)
+        self.lane_s = s = float(s)
+        self.lane_lat = float(lat)
+        itinerary = self.itinerary
+        if itinerary is not None:
+            progress, k = itinerary.progress_on_lane(self.lane_index, s, self.route_k)
             if k >= 0:
                 self.route_k, self.route_progress = k, progress
 
@@ -175,39 +182,41 @@ class TrafficVehicle(FastLaneMixin, IDMVehicle):
         highway-env evaluates IDM and its lateral controller with numpy calls on scalars
         (a dozen ``np.clip``/``np.power`` per vehicle and frame); this is the same
         arithmetic in ``math``. MOBIL is highway-env's own, run only where there is a
-        side lane to change to.
+        side lane to change to. The free-road speed is looked up once per call: nothing
+        it depends on (lane, route progress) changes before the vehicles move.
         """
         if self.crashed:
             return
-        net = self.road.network
-        target = self.target_lane_index
-        if target == self.lane_index:
-            if self.lane_s > self.lane.length - self.lane.VEHICLE_LENGTH / 2:
-                self.follow_road()
-        else:
+        road = self.road
+        lane_index = self.lane_index
+        if self.target_lane_index != lane_index or self.lane_s > self.lane.length - self.lane.VEHICLE_LENGTH / 2:
             self.follow_road()
-        if self.enable_lane_change and len(net.graph[self.lane_index[0]][self.lane_index[1]]) > 1:
+        if self.enable_lane_change and len(road.network.graph[lane_index[0]][lane_index[1]]) > 1:
             self.change_lane_policy()
-        steering = self._steering(self.target_lane_index)
-        front, gap = self.road.front_vehicle(self, self.lane_index)
-        accel = self._idm(front, gap)
+        target = self.target_lane_index
+        free = self.free_speed()
+        steering = self._steering(target)
+        front, gap = road.front_vehicle(self, lane_index)
+        accel = self._idm(front, gap, free)
         if front is not None and len(self.keep_clear):
-            accel = min(accel, self._keep_clear_accel(front, gap))
-        if self.lane_index != self.target_lane_index:
-            front, gap = self.road.front_vehicle(self, self.target_lane_index)
-            accel = min(accel, self._idm(front, gap))
-        floor = -self.ACC_MAX
-        if self.stop_gap < math.inf:
-            accel = min(accel, self.stop_acceleration(self.stop_gap))
+            accel = min(accel, self._keep_clear_accel(front, gap, free))
+        if lane_index != target:
+            front, gap = road.front_vehicle(self, target)
+            accel = min(accel, self._idm(front, gap, free))
+        acc_max = self.ACC_MAX
+        floor = -acc_max
+        stop_gap = self.stop_gap
+        if stop_gap < math.inf:
+            accel = min(accel, self.stop_acceleration(stop_gap, free))
             if self.stop_hard:
                 # someone stands in its way: brake as hard as it takes to stop short of
                 # them, beyond IDM's comfortable limit up to the physical one
-                need = self.speed ** 2 / (2 * max(self.stop_gap, 0.1))
-                floor = -min(BRAKE_MAX, max(self.ACC_MAX, need))
-        accel = max(floor, min(self.ACC_MAX, accel))
+                need = self.speed ** 2 / (2 * max(stop_gap, 0.1))
+                floor = -min(BRAKE_MAX, max(acc_max, need))
+        accel = max(floor, min(acc_max, accel))
         self.action = {"steering": steering, "acceleration": accel}
 
-    def _keep_clear_accel(self, front, gap: float) -> float:
+    def _keep_clear_accel(self, front, gap: float, free: float | None = None) -> float:
         """IDM acceleration that keeps it out of a crosswalk or junction it could not
         leave: behind a slow leader whose tail leaves no room for it past the end of one
         it has not entered yet, it stops before that one instead of queueing onto it
@@ -222,17 +231,19 @@ class TrafficVehicle(FastLaneMixin, IDMVehicle):
             line = a - CROSSWALK_MARGIN_M
             if stop > line and stop - self.LENGTH < b and s_front <= line + 0.5:
                 stop = line
-        return self.stop_acceleration(stop - s_front) if stop < rest else math.inf
+        return self.stop_acceleration(stop - s_front, free) if stop < rest else math.inf
 
     def _steering(self, target_lane_index: LaneIndex) -> float:
         """ControlledVehicle.steering_control: lateral P -> heading reference -> heading P."""
-        lane = self.road.network.get_lane(target_lane_index)
         if target_lane_index == self.lane_index:
+            lane = self.lane
             s, lat = self.lane_s, self.lane_lat
         else:
+            lane = self.road.network.get_lane(target_lane_index)
             s, lat = lane.local_coordinates(self.position)
-        v = self.speed if abs(self.speed) > 1e-2 else (1e-2 if self.speed >= 0 else -1e-2)
-        future_heading = lane.heading_at(s + self.speed * self.TAU_PURSUIT)
+        speed = self.speed
+        v = speed if abs(speed) > 1e-2 else (1e-2 if speed >= 0 else -1e-2)
+        future_heading = lane.heading_at(s + speed * self.TAU_PURSUIT)
         heading_cmd = math.asin(max(-1.0, min(1.0, -self.KP_LATERAL * lat / v)))
         heading_ref = future_heading + max(-math.pi / 4, min(math.pi / 4, heading_cmd))
         err = (heading_ref - self.heading + math.pi) % (2 * math.pi) - math.pi
@@ -250,19 +261,21 @@ class TrafficVehicle(FastLaneMixin, IDMVehicle):
             target = min(target, self.itinerary.curve_speed(self.route_progress))
         return max(0.0, target)
 
-    def _idm(self, front, gap: float) -> float:
-        """IDMVehicle.acceleration for this vehicle behind ``front`` at centre distance ``gap`` [m]."""
-        v = max(self.speed, 0.0)
-        target = max(self.free_speed(), 1e-2)
-        accel = self.COMFORT_ACC_MAX * (1.0 - (v / abs(target)) ** self.DELTA)
+    def _idm(self, front, gap: float, free: float | None = None) -> float:
+        """IDMVehicle.acceleration for this vehicle behind ``front`` at centre distance ``gap``
+        [m]; ``free`` is :meth:`free_speed` when the caller has it already."""
+        speed = self.speed
+        v = max(speed, 0.0)
+        target = max(self.free_speed() if free is None else free, 1e-2)
+        acc = self.COMFORT_ACC_MAX
+        accel = acc * (1.0 - (v / abs(target)) ** self.DELTA)
         if front is not None:
-            c, s_ = math.cos(self.heading), math.sin(self.heading)
-            fv = front.speed
-            dv = self.speed - fv * (math.cos(front.heading) * c + math.sin(front.heading) * s_)
-            ab = -self.COMFORT_ACC_MAX * self.COMFORT_ACC_MIN
-            d_star = self.DISTANCE_WANTED + self.speed * self.TIME_WANTED + self.speed * dv / (2 * math.sqrt(ab))
+            heading, f_heading = self.heading, front.heading
+            dv = speed - front.speed * (math.cos(f_heading) * math.cos(heading) + math.sin(f_heading) * math.sin(heading))
+            ab = -acc * self.COMFORT_ACC_MIN
+            d_star = self.DISTANCE_WANTED + speed * self.TIME_WANTED + speed * dv / (2 * math.sqrt(ab))
             d = gap if abs(gap) > 1e-2 else 1e-2
-            accel -= self.COMFORT_ACC_MAX * (d_star / d) ** 2
+            accel -= acc * (d_star / d) ** 2
         return accel
 
     def step(self, dt: float) -> None:
@@ -273,10 +286,11 @@ class TrafficVehicle(FastLaneMixin, IDMVehicle):
         self.timer += dt  # IDMVehicle.step: the lane-change decision timer
         self.kinematics_step(dt)
 
-    def stop_acceleration(self, gap: float) -> float:
-        """IDM acceleration [m/s^2] toward a standing obstacle ``gap`` metres ahead of the bumper."""
+    def stop_acceleration(self, gap: float, free: float | None = None) -> float:
+        """IDM acceleration [m/s^2] toward a standing obstacle ``gap`` metres ahead of the
+        bumper; ``free`` is :meth:`free_speed` when the caller has it already."""
         v = max(self.speed, 0.0)
-        v0 = max(self.free_speed(), 0.1)
+        v0 = max(self.free_speed() if free is None else free, 0.1)
         ab = -self.COMFORT_ACC_MAX * self.COMFORT_ACC_MIN
         s_star = STOP_JAM_M + v * self.TIME_WANTED + v * v / (2 * math.sqrt(ab))
         return self.COMFORT_ACC_MAX * (1 - (v / v0) ** self.DELTA - (s_star / max(gap, 0.1)) ** 2)
@@ -288,14 +302,23 @@ class WorldRoad(Road):
     def __init__(self, network: RoadNetwork, np_random: np.random.Generator):
         super().__init__(network=network, vehicles=[], road_objects=[], np_random=np_random)
         self._by_lane: dict[LaneIndex, list] = defaultdict(list)
+        # per lane, (vehicle, lane_s) of those within NEIGHBOUR_LATERAL_M of it (set by act)
+        self._near_lane: dict[LaneIndex, list] = defaultdict(list)
         self._search_cache: dict = {}
         self._candidate_cache: dict = {}
 
     # ------------------------------------------------------------------ per frame
     def act(self) -> None:
-        self._by_lane = defaultdict(list)
+        # nobody moves while the vehicles decide (road.step moves them all afterwards), so
+        # who is on which lane, where, and within the neighbour search's lateral margin is
+        # gathered once here: the search then scans (vehicle, lane_s) pairs, not vehicles
+        by_lane: dict[LaneIndex, list] = defaultdict(list)
+        near: dict[LaneIndex, list] = defaultdict(list)
         for v in self.vehicles:
-            self._by_lane[v.lane_index].append(v)
+            by_lane[v.lane_index].append(v)
+            if abs(v.lane_lat) <= v.lane.width / 2 + NEIGHBOUR_LATERAL_M:
+                near[v.lane_index].append((v, v.lane_s))
+        self._by_lane, self._near_lane = by_lane, near
         for v in self.vehicles:
             v.act()
 
@@ -344,18 +367,20 @@ class WorldRoad(Road):
         return out
 
     def _neighbours(self, vehicle, lane_index: LaneIndex):
-        """(front, s_front - s, rear, s - s_rear) on ``lane_index`` and the lanes around it."""
+        """(front, s_front - s, rear, s - s_rear) on ``lane_index`` and the lanes around it,
+        among the vehicles that :meth:`act` found on their lanes."""
         if lane_index == vehicle.lane_index:
             s = vehicle.lane_s
         else:
             s = self.network.get_lane(lane_index).local_coordinates(vehicle.position)[0]
         front = rear = None
         s_front = s_rear = None
+        near = self._near_lane
         for index, offset, cap in self._search_lanes(lane_index, next_road_of(vehicle, lane_index)):
-            for v in self._by_lane.get(index, ()):
-                if v is vehicle or v.lane_s > cap or abs(v.lane_lat) > v.lane.width / 2 + NEIGHBOUR_LATERAL_M:
+            for v, lane_s in near.get(index, ()):
+                if v is vehicle or lane_s > cap:
                     continue
-                sv = v.lane_s + offset
+                sv = lane_s + offset
                 if s <= sv and (s_front is None or sv <= s_front):
                     s_front, front = sv, v
                 if sv < s and (s_rear is None or sv > s_rear):
