@@ -29,10 +29,12 @@ class TrafficRegulation:
         self.world = world
         self.yields: frozenset = frozenset()  # (yielder uid, other uid) of the latest right-of-way check
         self._intervals: tuple[np.ndarray, np.ndarray] | None = None  # (vehicle uids, their crosswalks)
+        self._routes: tuple[np.ndarray, RouteSet] | None = None  # (vehicle uids, their routes)
 
     def reset(self) -> None:
         self.yields = frozenset()
         self._intervals = None  # uids start again at 0 in the next episode
+        self._routes = None
 
     def right_of_way(self) -> None:
         """Right-of-way stop points (every 0.5 s): ``yield_stop_s`` and ``stop_hard`` of
@@ -43,7 +45,7 @@ class TrafficRegulation:
             return
         va = world._vehicle_arrays()
         stop, hard, self.yields = rules.right_of_way(
-            routes=[v.itinerary for v in vs], progress=np.array([v.route_progress for v in vs]),
+            routes=self._route_set(), progress=np.array([v.route_progress for v in vs]),
             speed=va.speed, position=va.xy, heading=va.heading, length=va.size[:, 0], width=va.size[:, 1],
             priority=np.array([v.lane.priority for v in vs]), road_key=[v.lane_index[:2] for v in vs],
             next_key=[next_road_of(v, v.lane_index) for v in vs], uid=va.uid, previous=self.yields,
@@ -89,6 +91,13 @@ class TrafficRegulation:
         for v, g, yg, sg in zip(vs, cw.tolist(), yield_gap.tolist(), stop_gap.tolist()):
             v.crosswalk_gap, v.yield_gap, v.stop_gap = g, yg, sg
 
+    def _route_set(self) -> RouteSet:
+        """The routes of ``road.vehicles``, one row each; rebuilt when the vehicles change."""
+        uid = self.world._vehicle_arrays().uid
+        if self._routes is None or not np.array_equal(self._routes[0], uid):
+            self._routes = (uid, RouteSet([v.itinerary for v in self.world.road.vehicles]))
+        return self._routes[1]
+
     def _crosswalk_intervals(self) -> np.ndarray:
         """(V, K, 3) the crosswalks along each vehicle's route, padded with id -1 (the
         ``intervals`` of :func:`rules.crosswalk_gaps`); rebuilt when the vehicles change."""
@@ -128,7 +137,7 @@ class TrafficRegulation:
             return
         near = [world.traffic[k] for k in rows]
         e_box = box_corners(e_xy, e_head, va.size[:first, 0], va.size[:first, 1])
-        gaps = rules.distances_to_standing(RouteSet([v.itinerary for v in near]),
+        gaps = rules.distances_to_standing(self._route_set().subset(np.array(rows, dtype=np.int64) + first),
                                            np.array([v.route_progress for v in near]), speed[rows], length[rows],
                                            width[rows], e_box, watched[rows])
         for v, gap in zip(near, gaps.tolist()):

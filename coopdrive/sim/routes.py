@@ -201,6 +201,13 @@ class RouteSet:
     def __len__(self) -> int:
         return len(self.rows)
 
+    def subset(self, which: np.ndarray) -> "RouteSet":
+        """The rows ``which`` (K,) of this set, as a set of their own (no route lookups)."""
+        out = object.__new__(RouteSet)
+        out.rows, out.polylines, out.table = self.rows[which], self.polylines, self.table
+        out.table_start, out.table_last = self.table_start[which], self.table_last[which]
+        return out
+
     def pose_at(self, s: np.ndarray, which: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Positions (K, ..., 2) [m] and headings (K, ...) [rad] at arc lengths ``s`` (K, ...)
         [m] of rows ``which`` (K,) (default: all rows, K = N) along their routes."""

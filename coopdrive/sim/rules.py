@@ -53,6 +53,16 @@ BLOCK_MARGIN_M = 1.5
 PAST_STOP_M = 1.0  # [m] a front bumper this far past its stop point is in the conflict: it clears it
 
 
+_DT_OK = np.abs(TIMES[:, None] - TIMES[None, :]) <= TIME_GAP_S  # (T, T) instants close enough to conflict
+# [m] slack on the bounding-circle filters: rounding of the corners never drops a touch
+CIRCLE_SLACK_M = 1e-6
+
+
+def _big_box_radius(length: np.ndarray, width: np.ndarray) -> np.ndarray:
+    """[m] bounding-circle radius (plus slack) of the enlarged boxes of the conflict tests."""
+    return 0.5 * np.hypot(LENGTH_FACTOR * length, WIDTH_FACTOR * width) + CIRCLE_SLACK_M
+
+
 def predict_boxes(routes, progress: np.ndarray, speed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Positions (N, T, 2) [m] and headings (N, T) [rad] along each vehicle's route
     (``routes``: one per vehicle, a sequence or a :class:`RouteSet`), all in one call."""
@@ -75,7 +85,7 @@ def right_of_way(routes, progress: np.ndarray, speed: np.ndarray, position: np.n
     yield), (N,) bool ``hard`` (it stops for someone standing in its way: brake as hard as
     needed), and the (yielder uid, other uid) decisions taken.
 
-    Inputs are per vehicle (N,): its route, progress along it [m], speed [m/s], world
+    Inputs are per vehicle (N,): its route (``routes``: a sequence or a :class:`RouteSet`), progress along it [m], speed [m/s], world
     position (N, 2) and heading [rad], box size [m], lane priority, current road and the
     next road of its route (any hashables), and its id. ``previous`` holds the last
     check's decisions: a conflict that persists keeps its yielder, so two vehicles do
@@ -88,7 +98,7 @@ def right_of_way(routes, progress: np.ndarray, speed: np.ndarray, position: np.n
     if n < 2:
         return stop, hard, frozenset()
     t = len(TIMES)
-    routes = RouteSet(routes)  # every route query below is one call for all vehicles
+    routes = routes if isinstance(routes, RouteSet) else RouteSet(routes)  # every route query below is one call for all vehicles
     pos, head = predict_boxes(routes, progress, speed)
     pos[:, 0], head[:, 0] = position, heading  # t = 0 is where they are now
     v_pred = np.maximum(speed, CREEP_MPS)
@@ -113,9 +123,12 @@ def right_of_way(routes, progress: np.ndarray, speed: np.ndarray, position: np.n
     pi_, pj_ = np.nonzero(np.triu(~related & ~apart, 1))
     if not len(pi_):
         return stop, hard, frozenset()
-    dt_ok = np.abs(TIMES[:, None] - TIMES[None, :]) <= TIME_GAP_S  # (T, T)
-    d = np.linalg.norm(pos[pi_][:, :, None, :] - pos[pj_][:, None, :, :], axis=-1)  # (P, T, T)
-    cand = (d < reach[pi_, pj_][:, None, None]) & dt_ok[None]
+    # boxes whose bounding circles meet, at instants close enough in time: only those
+    # get the exact box test (circles apart = boxes apart, so this changes no result)
+    radius = _big_box_radius(length, width)
+    meet = (radius[pi_] + radius[pj_])[:, None, None]
+    gap = pos[pi_][:, :, None, :] - pos[pj_][:, None, :, :]  # (P, T, T, 2)
+    cand = (gap[..., 0] ** 2 + gap[..., 1] ** 2 <= meet * meet) & _DT_OK[None]
     if not cand.any():
         return stop, hard, frozenset()
     big = box_corners(pos.reshape(-1, 2), head.reshape(-1), np.repeat(length * LENGTH_FACTOR, t),
@@ -264,9 +277,11 @@ def _stop_points(routes: RouteSet, progress, v_pred, length, width, big, first, 
                            np.repeat(width[who] * WIDTH_FACTOR, m)).reshape(len(who), m, 4, 2)
     own_c = 0.5 * (own[:, :, 0] + own[:, :, 2])  # (N, M, 2) sample box centres
     big_c = 0.5 * (big[:, :, 0] + big[:, :, 2])  # (N, T, 2)
-    reach = 0.5 * LENGTH_FACTOR * (length[a] + length[b]) + 0.5 * (width[a] + width[b])  # (2P,)
-    d = np.linalg.norm(own_c[a][:, :, None] - big_c[b][:, None], axis=-1)  # (2P, M, T)
-    kk, mm, tt = np.nonzero(d < reach[:, None, None])  # only boxes close enough to touch
+    radius = _big_box_radius(length, width)
+    meet = (radius[a] + radius[b])[:, None, None]  # (2P, 1, 1) [m]
+    gap = own_c[a][:, :, None] - big_c[b][:, None]  # (2P, M, T, 2)
+    # only boxes whose bounding circles meet can touch
+    kk, mm, tt = np.nonzero(gap[..., 0] ** 2 + gap[..., 1] ** 2 <= meet * meet)
     meet = np.zeros((len(a), m), dtype=bool)
     if len(kk):
         hit = paired_boxes_overlap(own[a[kk], mm], big[b[kk], tt])
