@@ -77,6 +77,13 @@ class PolylineSet:
         self.slope = np.zeros((len(self.arclength), 2))
         with np.errstate(divide="ignore", invalid="ignore"):
             self.slope[:-1] = (self.points[1:] - self.points[:-1]) / (self.arclength[1:] - self.arclength[:-1])[:, None]
+        # no repeated point on any polyline (each one's last slope is never used): then no
+        # pose can be NaN, and pose_at skips np.interp's fallback and its checks
+        used = np.ones(len(self.arclength), dtype=bool)
+        used[self.starts[1:] - 1] = False
+        distinct = np.ones(len(self.arclength), dtype=bool)
+        distinct[:-1] = (self.points[1:] != self.points[:-1]).any(axis=1)
+        self.all_finite = bool((np.isfinite(self.slope).all(axis=1) & distinct)[used].all())
 
     def __len__(self) -> int:
         return len(self.starts) - 1
@@ -103,12 +110,15 @@ class PolylineSet:
         x0, x1 = arc[k], arc[k + 1]
         p0, p1 = pts[k], pts[k + 1]  # (N, ..., 2)
         slope = self.slope[k]
-        with np.errstate(invalid="ignore"):  # inf * 0 after a repeated point: overwritten below
+        if self.all_finite:
             xy = slope * (s - x0)[..., None] + p0
-            bad = np.isnan(xy)
-            if bad.any():  # np.interp's fallback for a non-finite slope: from the segment's other end
-                xy = np.where(bad, slope * (s - x1)[..., None] + p1, xy)
-                xy = np.where(np.isnan(xy) & (p0 == p1), p0, xy)
+        else:
+            with np.errstate(invalid="ignore"):  # inf * 0 after a repeated point: overwritten below
+                xy = slope * (s - x0)[..., None] + p0
+                bad = np.isnan(xy)
+                if bad.any():  # np.interp's fallback for a non-finite slope: from the segment's other end
+                    xy = np.where(bad, slope * (s - x1)[..., None] + p1, xy)
+                    xy = np.where(np.isnan(xy) & (p0 == p1), p0, xy)
         on_sample = ((j == hi) | (arc[j] == s))[..., None]  # np.interp returns the sample itself
         xy = np.where(on_sample, pts[j], xy)
         d = p1 - p0

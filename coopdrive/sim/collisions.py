@@ -7,6 +7,7 @@ separating-axis test, both in numpy, vehicle-vehicle and vehicle-VRU pairs toget
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -26,6 +27,14 @@ class Contacts:
 
 # [m] slack on the bounding-circle filter: rounding can never drop a pair that touches
 BROAD_SLACK_M = 1e-6
+
+
+@functools.lru_cache(maxsize=8)
+def _upper(n: int) -> np.ndarray:
+    """(n, n) bool, True above the diagonal (i < j); read-only, shared between frames."""
+    out = np.arange(n)[:, None] < np.arange(n)[None, :]
+    out.flags.writeable = False
+    return out
 
 
 def frame_contacts(xy: np.ndarray, heading: np.ndarray, size: np.ndarray,
@@ -51,7 +60,7 @@ def frame_contacts(xy: np.ndarray, heading: np.ndarray, size: np.ndarray,
     dy = o_xy[None, :, 1] - xy[:, None, 1]
     reach = radius[:, None] + o_r[None, :] + BROAD_SLACK_M
     near = dx * dx + dy * dy <= reach * reach
-    near[:, :n] &= np.arange(n)[:, None] < np.arange(n)[None, :]  # vehicle pairs once, i < j
+    near[:, :n] &= _upper(n)  # vehicle pairs once, i < j
     ii, jj = np.nonzero(near)
     polygons, bounds = occluders
     at_occluder = np.zeros((n, 0), dtype=bool)

@@ -376,7 +376,16 @@ class WorldRoad(Road):
         front = rear = None
         s_front = s_rear = None
         near = self._near_lane
-        for index, offset, cap in self._search_lanes(lane_index, next_road_of(vehicle, lane_index)):
+        # the lanes searched depend on the lane and the vehicle's place on its route only
+        key = (lane_index, getattr(vehicle, "route_k", 0))
+        itinerary = getattr(vehicle, "itinerary", None)
+        cached = getattr(vehicle, "_search", None)
+        if cached is not None and cached[0] == key and cached[1] is itinerary:
+            search = cached[2]
+        else:
+            search = self._search_lanes(lane_index, next_road_of(vehicle, lane_index))
+            vehicle._search = (key, itinerary, search)
+        for index, offset, cap in search:
             for v, lane_s in near.get(index, ()):
                 if v is vehicle or lane_s > cap:
                     continue
