@@ -86,7 +86,10 @@ class FastLaneMixin:
         action = self.action
         beta = math.atan(0.5 * math.tan(action["steering"]))
         speed = self.speed
-        h = self.heading + beta
+        # a Python float: lanes hand out numpy scalars, whose arithmetic is several times
+        # slower than a float's for the same IEEE result
+        heading = float(self.heading)
+        h = heading + beta
         position = self.position
         x, y = position.tolist()
         position[0] = x + speed * math.cos(h) * dt
@@ -95,7 +98,7 @@ class FastLaneMixin:
             self.position += self.impact
             self.crashed = True
             self.impact = None
-        self.heading += speed * math.sin(beta) / self.half_wheelbase * dt
+        self.heading = heading + speed * math.sin(beta) / self.half_wheelbase * dt
         self.speed = speed + action["acceleration"] * dt
         self.on_state_update()
 
@@ -243,7 +246,7 @@ class TrafficVehicle(FastLaneMixin, IDMVehicle):
             s, lat = lane.local_coordinates(self.position)
         speed = self.speed
         v = speed if abs(speed) > 1e-2 else (1e-2 if speed >= 0 else -1e-2)
-        future_heading = lane.heading_at(s + speed * self.TAU_PURSUIT)
+        future_heading = float(lane.heading_at(s + speed * self.TAU_PURSUIT))  # a float: see kinematics_step
         heading_cmd = math.asin(max(-1.0, min(1.0, -self.KP_LATERAL * lat / v)))
         heading_ref = future_heading + max(-math.pi / 4, min(math.pi / 4, heading_cmd))
         err = (heading_ref - self.heading + math.pi) % (2 * math.pi) - math.pi

@@ -60,7 +60,8 @@ def test_route_poses_clamp_and_the_planner_path_extends():
 
 def test_polyline_set_poses_equal_interp_polyline_bit_for_bit():
     rng = np.random.default_rng(7)
-    for q in (1, 2, 6):
+    fast_path = set()  # both of pose_at's branches are tested: no repeated point, and some
+    for q in (1, 1, 1, 2, 6):
         polys = []
         for _ in range(q):
             p = np.cumsum(rng.normal(size=(int(rng.integers(2, 200)), 2)) * rng.uniform(0.05, 3.0), axis=0)
@@ -70,6 +71,7 @@ def test_polyline_set_poses_equal_interp_polyline_bit_for_bit():
             polys.append((p, g.polyline_arclength(p)))
         ps = g.PolylineSet(polys)
         assert len(ps) == q
+        fast_path.add(ps.all_finite)
         for n in (0, 1, 13):
             rows = rng.integers(0, q, n)
             ends = np.array([a[-1] for _, a in polys])[rows]
@@ -82,3 +84,4 @@ def test_polyline_set_poses_equal_interp_polyline_bit_for_bit():
                 want_xy, want_h = g.interp_polyline(*polys[r], s[k])
                 np.testing.assert_array_equal(xy[k], want_xy)
                 np.testing.assert_array_equal(h[k], want_h)
+    assert fast_path == {True, False}

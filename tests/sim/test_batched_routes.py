@@ -53,6 +53,24 @@ def test_route_set_poses_and_bend_slowing_equal_each_route_s_own():
     assert rules.predict_boxes([], np.zeros(0), np.zeros(0))[0].shape == (0, len(rules.TIMES), 2)
 
 
+def test_route_set_subset_equals_a_set_of_those_routes():
+    rng = np.random.default_rng(5)
+    picks = [ROUTES[i] for i in rng.integers(0, len(ROUTES), 12)]
+    full = RouteSet(picks)
+    which = np.array([7, 0, 3, 3, 11])
+    sub, direct = full.subset(which), RouteSet([picks[i] for i in which])
+    lengths = np.array([picks[i].length for i in which])
+    s = rng.uniform(-0.2, 1.2, (len(which), 9)) * lengths[:, None]
+    for a, b in zip(sub.pose_at(s), direct.pose_at(s)):
+        np.testing.assert_array_equal(a, b)
+    times = rules.TIMES[1:]
+    s_now = rng.uniform(0.0, 1.0, len(which)) * lengths
+    free = s_now[:, None] + 9.0 * times
+    np.testing.assert_array_equal(sub.slowed_for_bends(s_now, free, times, rules.CREEP_MPS),
+                                  direct.slowed_for_bends(s_now, free, times, rules.CREEP_MPS))
+    assert len(full.subset(np.zeros(0, dtype=np.int64))) == 0
+
+
 def _one_vehicle(route, progress, speed, length, width, boxes) -> float:
     """The per-vehicle path the batched watch replaced: its samples, its box, each box."""
     reach = speed * speed / (2 * rules.WATCH_BRAKE) + rules.WATCH_MARGIN_M
