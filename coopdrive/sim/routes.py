@@ -96,9 +96,10 @@ class Route:
         """Route arc length [m] of a vehicle at ``lane_s`` on ``lane_index``, and the index of
         that road in the route (``hint`` = where to start looking); (-1, -1) if off route."""
         roads = self.roads
+        road = lane_index[:2]
         for k in range(max(hint, 0), len(roads)):
-            if roads[k] == lane_index[:2]:
-                return float(self.lane_start_s[k] + lane_s), k
+            if roads[k] == road:
+                return self._lane_start_list[k] + lane_s, k
         return -1.0, -1
 
     @cached_property
@@ -106,6 +107,11 @@ class Route:
         """The centreline's per-segment lengths and headings, computed once: every
         vehicle projects onto and reads poses from its route several times a frame."""
         return polyline_segments(self.points)
+
+    @cached_property
+    def _lane_start_list(self) -> list[float]:
+        """``lane_start_s`` as Python floats: read per vehicle and frame, scalar indexing."""
+        return self.lane_start_s.tolist()
 
     def project(self, xy: np.ndarray) -> tuple[float, float]:
         """Arc length [m] and signed lateral offset [m] (left positive) of a world point."""
@@ -200,6 +206,13 @@ class RouteSet:
 
     def __len__(self) -> int:
         return len(self.rows)
+
+    def subset(self, which: np.ndarray) -> "RouteSet":
+        """The rows ``which`` (K,) of this set, as a set of their own (no route lookups)."""
+        out = object.__new__(RouteSet)
+        out.rows, out.polylines, out.table = self.rows[which], self.polylines, self.table
+        out.table_start, out.table_last = self.table_start[which], self.table_last[which]
+        return out
 
     def pose_at(self, s: np.ndarray, which: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Positions (K, ..., 2) [m] and headings (K, ...) [rad] at arc lengths ``s`` (K, ...)
