@@ -160,12 +160,17 @@ def tracks_to_objects(tracks: Mapping[str, np.ndarray], order: Sequence[int], wr
                       send_time_s: float) -> list:
     """A track list (:data:`TRACK_FIELDS`, world frame) -> SDSM DetectedObjects in ``order``,
     by the writer's own conversion (``SdsmWriter.objects_from_world``)."""
-    idx = np.asarray(order, dtype=np.int64)
-    if len(idx) == 0:
+    if len(order) == 0:
         return []
-    t = {k: np.asarray(v)[idx] for k, v in tracks.items()}
-    return writer.objects_from_world(
-        send_time_s, ids=t["track_id"] % 65536, classes=t["cls"],
+    return writer.objects_from_world(send_time_s, **_world_columns(tracks, order))
+
+
+def _world_columns(tracks: Mapping[str, np.ndarray], order: Sequence[int]) -> dict[str, np.ndarray]:
+    """The arguments of ``SdsmWriter.objects_from_world`` (and ``packer_from_world``)
+    for the tracks ``order`` of a track list."""
+    t = {k: np.asarray(v)[np.asarray(order, dtype=np.int64)] for k, v in tracks.items()}
+    return dict(
+        ids=t["track_id"] % 65536, classes=t["cls"],
         position=np.stack([t["x"], t["y"], t["z"]], -1), velocity=np.stack([t["vx"], t["vy"]], -1),
         heading=t["heading"], length=t["length"], width=t["width"], height=t["height"],
         measured_s=t["send_time_s"], pos_sigma_m=np.maximum(t["sigma_x"], t["sigma_y"]),
@@ -186,8 +191,8 @@ def send_tracks(channel: Any, sender: str, writer: Any, tracks: Mapping[str, np.
     order = order_tracks(tracks, ego_xy)
     if not order.size:
         return None, order
-    objects = tracks_to_objects(tracks, order, writer, now_s)
-    return channel.send(now_s, sender, writer.packer(now_s, objects), sender_xy, receivers), order
+    packer = writer.packer_from_world(now_s, **_world_columns(tracks, order))  # = packer(tracks_to_objects(..))
+    return channel.send(now_s, sender, packer, sender_xy, receivers), order
 
 
 class V2xPath:

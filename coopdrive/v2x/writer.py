@@ -17,6 +17,7 @@ from coopdrive.v2x.geodesy import GeoOrigin
 from coopdrive.v2x.messages import DetectedObject, ObjectClass, SdsmHeader
 from coopdrive.v2x.schema import schema
 from coopdrive.v2x.sdsm import header_to_j2735, object_to_j2735, utc_ms
+from coopdrive.v2x.sdsm_columns import objects_to_j2735
 
 
 def sim_epoch(config: SdsmConfig) -> datetime:
@@ -120,7 +121,31 @@ class SdsmWriter:
 
     def packer(self, now_s: float, objects: Sequence[DetectedObject]) -> "SdsmPacker":
         """A packer for ``objects`` (highest priority first) at time ``now_s``."""
-        return SdsmPacker(self, now_s, objects)
+        content = self.config.content
+        return SdsmPacker(self, now_s, [object_to_j2735(o, content, f"objects[{i}]") for i, o in enumerate(objects)])
+
+    def packer_from_world(self, now_s: float, ids, classes, position, velocity, heading, length, width,
+                          height, measured_s=None, pos_sigma_m=None, speed_sigma_mps=None,
+                          heading_sigma_rad=None, class_confidence=None) -> "SdsmPacker":
+        """``packer(now_s, objects_from_world(now_s, ...))`` (same arguments), the same
+        values converted for all tracks at once (:mod:`coopdrive.v2x.sdsm_columns`); a
+        track that path does not accept sends all of them the scalar way, which names
+        the bad value."""
+        n = len(ids)
+        pos = np.asarray(position, dtype=np.float64).reshape(n, -1)  # (N, 2|3)
+        z = pos[:, 2] if pos.shape[1] > 2 else np.zeros(n)
+        east, north, up = (np.atleast_1d(a) for a in self.offsets(pos[:, 0], pos[:, 1], z))
+        vel = np.asarray(velocity, dtype=np.float64).reshape(n, 2)
+        measured = np.full(n, float(now_s)) if measured_s is None else np.asarray(measured_s, dtype=np.float64)
+        values = objects_to_j2735(
+            self.config.content, np.asarray(ids).reshape(n), classes, east, north, up,
+            np.hypot(vel[:, 0], vel[:, 1]), heading, length, width, height, measured - now_s,
+            class_confidence, pos_sigma_m, speed_sigma_mps, heading_sigma_rad)
+        if values is None:
+            return self.packer(now_s, self.objects_from_world(
+                now_s, ids, classes, position, velocity, heading, length, width, height, measured_s,
+                pos_sigma_m, speed_sigma_mps, heading_sigma_rad, class_confidence))
+        return SdsmPacker(self, now_s, values)
 
 
 def _object_bits(value: dict, path: str) -> int | None:
@@ -140,10 +165,12 @@ class SdsmPacker:
     alignment), checked against the final encoding.
     """
 
-    def __init__(self, writer: SdsmWriter, now_s: float, objects: Sequence[DetectedObject]) -> None:
+    def __init__(self, writer: SdsmWriter, now_s: float, values: list[dict]) -> None:
+        """``values``: the offered objects' DetectedObjectData (J2735) values, highest
+        priority first (:meth:`SdsmWriter.packer` builds them from DetectedObjects)."""
         self.writer = writer
         self.content = writer.config.content
-        self.values = [object_to_j2735(o, self.content, f"objects[{i}]") for i, o in enumerate(objects)]
+        self.values = values
         self.bits = [_object_bits(v, f"objects[{i}]") for i, v in enumerate(self.values)]
         self.header_value = header_to_j2735(writer.header(now_s))
         self.header_bits = 0  # bits of the message without its objects (list length included)
