@@ -96,7 +96,18 @@ def objects_to_j2735(content: str, object_id, object_class, east_m, north_m, up_
     n = len(ids)
     if n == 0:
         return []
-    col = lambda v: None if v is None else np.broadcast_to(np.asarray(v, dtype=np.float64), (n,))  # noqa: E731
+
+    def col(v):
+        """(N,) float64 of a column or scalar; None stays None."""
+        if v is None:
+            return None
+        a = np.asarray(v, dtype=np.float64)
+        if a.size == n:
+            return a.reshape(n)
+        if a.size == 1:
+            return np.full(n, a.item())
+        raise _NotPlain  # (the scalar path reports the shape)
+
     try:
         if ids.dtype.kind not in "iu" or ((ids < 0) | (ids > 65535)).any():
             raise _NotPlain

@@ -145,7 +145,20 @@ class SdsmWriter:
             return self.packer(now_s, self.objects_from_world(
                 now_s, ids, classes, position, velocity, heading, length, width, height, measured_s,
                 pos_sigma_m, speed_sigma_mps, heading_sigma_rad, class_confidence))
-        return SdsmPacker(self, now_s, values)
+        # Every member the columns write is a fixed-width field, so objects of one class
+        # (the same members present) take the same bits: measured once per class.
+        bits_of: dict[tuple, int | None] = {}
+        bits = [bits_of[k] if k in bits_of else bits_of.setdefault(k, _object_bits(v, f"objects[{i}]"))
+                for i, (k, v) in enumerate((_members(v), v) for v in values)]
+        return SdsmPacker(self, now_s, values, bits)
+
+
+def _members(value: dict) -> tuple:
+    """The members present in a DetectedObjectData value written by the columns path
+    (its class and optional data), which decide its UPER size."""
+    opt = value.get("detObjOptData")
+    return (value["detObjCommon"]["objType"], len(value["detObjCommon"]["pos"]),
+            None if opt is None else (opt[0], tuple(opt[1])))
 
 
 def _object_bits(value: dict, path: str) -> int | None:
@@ -165,13 +178,15 @@ class SdsmPacker:
     alignment), checked against the final encoding.
     """
 
-    def __init__(self, writer: SdsmWriter, now_s: float, values: list[dict]) -> None:
+    def __init__(self, writer: SdsmWriter, now_s: float, values: list[dict],
+                 bits: list[int] | None = None) -> None:
         """``values``: the offered objects' DetectedObjectData (J2735) values, highest
-        priority first (:meth:`SdsmWriter.packer` builds them from DetectedObjects)."""
+        priority first (:meth:`SdsmWriter.packer` builds them from DetectedObjects);
+        ``bits``: their UPER sizes where the caller knows them (else measured here)."""
         self.writer = writer
         self.content = writer.config.content
         self.values = values
-        self.bits = [_object_bits(v, f"objects[{i}]") for i, v in enumerate(self.values)]
+        self.bits = bits if bits is not None else [_object_bits(v, f"objects[{i}]") for i, v in enumerate(values)]
         self.header_value = header_to_j2735(writer.header(now_s))
         self.header_bits = 0  # bits of the message without its objects (list length included)
         if self.values:
