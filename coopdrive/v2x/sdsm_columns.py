@@ -41,28 +41,31 @@ def _round_half_away(q: np.ndarray) -> np.ndarray:
     return np.where(q >= 0, np.floor(q + 0.5), -np.floor(-q + 0.5))
 
 
-def _finite(x: np.ndarray) -> np.ndarray:
+def _quantities(rows: list[tuple[U.Quantity, np.ndarray, np.ndarray | None]]) -> list[list[int]]:
+    """Element-wise ``q.to_j2735`` of each (quantity, (N,) values, rows used or None for
+    all) in one pass, as Python ints (unused rows give 0); raises _NotPlain where the
+    scalar path raises on a used row (not finite, beyond a non-saturating end)."""
+    if not rows:
+        return []
+    x = np.stack([v if used is None else np.where(used, v, 0.0) for _, v, used in rows])  # (K, N)
     if not np.isfinite(x).all():
         raise _NotPlain
-    return x
-
-
-def _quantity(q: U.Quantity, x: np.ndarray) -> np.ndarray:
-    """Element-wise ``q.to_j2735`` of finite values, as int64; raises _NotPlain where the
-    scalar path raises (beyond a non-saturating end)."""
-    v = _round_half_away(_finite(x) / q.step)
-    if q.saturate_lo:
-        v = np.maximum(v, q.lo)
-    if q.saturate_hi:
-        v = np.minimum(v, q.hi)
-    if not ((v >= q.lo) & (v <= q.hi)).all():
+    q = [r[0] for r in rows]
+    v = _round_half_away(x / np.array([[r.step] for r in q]))
+    lo = np.array([[r.lo] for r in q], dtype=np.float64)
+    hi = np.array([[r.hi] for r in q], dtype=np.float64)
+    v = np.clip(v, np.where([[r.saturate_lo] for r in q], lo, -np.inf),
+                np.where([[r.saturate_hi] for r in q], hi, np.inf))
+    if not ((v >= lo) & (v <= hi)).all():
         raise _NotPlain
-    return v.astype(np.int64)
+    return v.astype(np.int64).tolist()
 
 
 def _heading(theta: np.ndarray) -> np.ndarray:
     """Element-wise :func:`coopdrive.v2x.units.heading_to_j2735` of finite angles [rad]."""
-    deg = np.mod(90.0 - _finite(theta) * _RAD_TO_DEG, 360.0)
+    if not np.isfinite(theta).all():
+        raise _NotPlain
+    deg = np.mod(90.0 - theta * _RAD_TO_DEG, 360.0)
     return np.mod(_round_half_away(deg / 0.0125), U.HEADING_UNITS).astype(np.int64)
 
 
@@ -77,7 +80,7 @@ def _confidence(scale: U.ConfidenceScale, sigma: np.ndarray | None, n: int) -> l
     """Element-wise ``scale.from_sigma`` (None: every object unavailable)."""
     if sigma is None:
         return [scale.names[0]] * n
-    if (_finite(sigma) < 0).any():
+    if not (sigma >= 0).all():  # (also every NaN)
         raise _NotPlain
     bounds, names = _confidence_table(scale)
     return [names[k] for k in np.searchsorted(bounds, sigma, side="left").tolist()]
@@ -112,21 +115,24 @@ def objects_to_j2735(content: str, object_id, object_class, east_m, north_m, up_
         if ids.dtype.kind not in "iu" or ((ids < 0) | (ids > 65535)).any():
             raise _NotPlain
         classes = [ObjectClass(c) for c in np.asarray(object_class).reshape(n).tolist()]
-        east, north, up = (_quantity(U.OBJECT_DISTANCE, col(a)).tolist() if a is not None else None
-                           for a in (east_m, north_m, up_m))
-        if east is None or north is None:
+        if east_m is None or north_m is None:
             raise _NotPlain
-        speed = ([U.SPEED.unavailable] * n if speed_mps is None
-                 else _quantity(U.SPEED, col(speed_mps)).tolist())
+        optional = [(U.OBJECT_DISTANCE, up_m), (U.SPEED, speed_mps), (U.CLASSIFICATION, class_confidence)]
+        present = [(q, col(v), None) for q, v in optional if v is not None]
+        size_rows, size_slots = _size_rows(level, classes, col(length_m), col(width_m), col(height_m))
+        ints = iter(_quantities([(U.OBJECT_DISTANCE, col(east_m), None), (U.OBJECT_DISTANCE, col(north_m), None),
+                                 (U.MEASUREMENT_TIME, col(time_offset_s), None), *present, *size_rows]))
+        east, north, mtime = next(ints), next(ints), next(ints)
+        up, speed, cfd = (None if v is None else next(ints) for _, v in optional)
+        speed = [U.SPEED.unavailable] * n if speed is None else speed
+        cfd = [0] * n if cfd is None else cfd
+        sizes = _sizes(level, classes, {slot: next(ints) for slot in size_slots})
         heading = [U.HEADING_UNITS] * n if heading_rad is None else _heading(col(heading_rad)).tolist()
-        cfd = [0] * n if class_confidence is None else _quantity(U.CLASSIFICATION, col(class_confidence)).tolist()
-        mtime = _quantity(U.MEASUREMENT_TIME, col(time_offset_s)).tolist()
         time_conf = U.TIME_CONFIDENCE.names[0]
         elev_conf = U.ELEVATION_CONFIDENCE.names[0]
         pos_conf = _confidence(U.POSITION_CONFIDENCE, col(pos_sigma_m), n)
         speed_conf = _confidence(U.SPEED_CONFIDENCE, col(speed_sigma_mps), n)
         heading_conf = _confidence(U.HEADING_CONFIDENCE, col(heading_sigma_rad), n)
-        sizes = _sizes(level, classes, col(length_m), col(width_m), col(height_m))
     except (_NotPlain, ValueError):  # ValueError: a class ObjectClass does not know
         return None
     out = []
@@ -147,44 +153,50 @@ def objects_to_j2735(content: str, object_id, object_class, east_m, north_m, up_
     return out
 
 
-def _sizes(level: int, classes: list[ObjectClass], length, width, height) -> list[tuple | None]:
-    """Each object's detObjOptData (``sdsm._optional_data`` without attitude and vehicle
-    class, which columns do not carry); nothing below content level 1."""
-    n = len(classes)
+def _size_rows(level: int, classes: list[ObjectClass], length, width, height) -> tuple[list, list[str]]:
+    """The size quantities :func:`_sizes` needs, as :func:`_quantities` rows (each only on
+    the objects that carry it), and their names in that order."""
     if level < 1:
-        return [None] * n
+        return [], []
     sized = length is not None and width is not None
     is_vehicle = np.array([c == ObjectClass.VEHICLE for c in classes])
     is_other = np.array([c not in _VRU_TYPE and c != ObjectClass.VEHICLE for c in classes])
+    wanted = [("v_width", U.VEHICLE_WIDTH, width, is_vehicle & sized),
+              ("v_length", U.VEHICLE_LENGTH, length, is_vehicle & sized),
+              ("v_height", U.VEHICLE_HEIGHT, height, is_vehicle),
+              ("o_width", U.SIZE_VALUE, width, is_other & sized),
+              ("o_length", U.SIZE_VALUE, length, is_other & sized),
+              ("o_height", U.SIZE_VALUE, height, is_other & sized)]
+    rows = [(name, (q, x, used)) for name, q, x, used in wanted if x is not None and used.any()]
+    return [r for _, r in rows], [name for name, _ in rows]
+
+
+def _sizes(level: int, classes: list[ObjectClass], ints: dict[str, list[int]]) -> list[tuple | None]:
+    """Each object's detObjOptData (``sdsm._optional_data`` without attitude and vehicle
+    class, which columns do not carry) from the size integers of :func:`_size_rows`;
+    nothing below content level 1."""
+    if level < 1:
+        return [None] * len(classes)
     unavailable = U.SIZE_CONFIDENCE.names[0]
-
-    def where(q: U.Quantity, x, rows: np.ndarray) -> list[int] | None:
-        """``q`` of ``x`` on ``rows`` only (other rows' values need not be in its range)."""
-        if x is None or not rows.any():
-            return None
-        return _quantity(q, np.where(rows, x, 0.0)).tolist()
-
-    v_width, v_length = (where(q, x, is_vehicle & sized) for q, x in
-                         ((U.VEHICLE_WIDTH, width), (U.VEHICLE_LENGTH, length)))
-    v_height = where(U.VEHICLE_HEIGHT, height, is_vehicle)
-    o_width, o_length, o_height = (where(U.SIZE_VALUE, x, is_other & sized) for x in (width, length, height))
+    v_width, v_length, v_height = ints.get("v_width"), ints.get("v_length"), ints.get("v_height")
+    o_width, o_length, o_height = ints.get("o_width"), ints.get("o_length"), ints.get("o_height")
     out: list[tuple | None] = []
     for i, cls in enumerate(classes):
         if cls in _VRU_TYPE:
             out.append(("detVRU", {"basicType": _VRU_TYPE[cls]}))
         elif cls == ObjectClass.VEHICLE:
             veh: dict[str, Any] = {}
-            if sized:
+            if v_width is not None:
                 veh["size"] = {"width": v_width[i], "length": v_length[i]}
             if v_height is not None:
                 veh["height"] = v_height[i]
-            if sized:
+            if v_width is not None:
                 conf = {"vehicleWidthConfidence": unavailable, "vehicleLengthConfidence": unavailable}
                 if v_height is not None:
                     conf["vehicleHeightConfidence"] = unavailable
                 veh["vehicleSizeConfidence"] = conf
             out.append(("detVeh", veh) if veh else None)
-        elif not sized:
+        elif o_width is None:
             out.append(None)
         else:
             size = {"width": o_width[i], "length": o_length[i]}

@@ -37,12 +37,22 @@ def tracks(rng: np.random.Generator, n: int) -> dict:
     )
 
 
+def fast_only(writer: SdsmWriter, now_s: float, t: dict):
+    """``writer.packer_from_world`` that fails if the columns path gave the tracks to the scalar path."""
+    scalar = writer.objects_from_world
+    writer.objects_from_world = None  # (an instance attribute: calling it would raise)
+    try:
+        return writer.packer_from_world(now_s, **t)
+    finally:
+        writer.objects_from_world = scalar
+
+
 @pytest.mark.parametrize("content", ["minimal", "vehicle", "full"])
 def test_columns_write_the_scalar_paths_values_bits_and_frames(content):
     writer = SdsmWriter(SdsmConfig(content=content), ORIGIN, (3.0, -4.0, 6.0), b"RSU0")
     for seed in range(5):
         t = tracks(np.random.default_rng(seed), 40)
-        fast = writer.packer_from_world(10.0, **t)
+        fast = fast_only(writer, 10.0, t)
         slow = writer.packer(10.0, writer.objects_from_world(10.0, **t))
         assert fast.values == slow.values
         assert fast.bits == slow.bits == [fast_bits("DetectedObjectData", v) for v in fast.values]
@@ -58,7 +68,7 @@ def test_columns_with_scalar_and_absent_members_match():
     t = tracks(np.random.default_rng(7), 12)
     t.update(pos_sigma_m=0.3, speed_sigma_mps=None, heading_sigma_rad=None, measured_s=None,
              position=t["position"][:, :2], class_confidence=0.9)
-    assert writer.packer_from_world(10.0, **t).values == writer.packer(
+    assert fast_only(writer, 10.0, t).values == writer.packer(
         10.0, writer.objects_from_world(10.0, **t)).values
 
 
