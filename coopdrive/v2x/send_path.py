@@ -7,7 +7,9 @@ the ego saw online" holds by construction (a test checks it):
 
     TrackSet -> track list (struct of arrays at send precision, :func:`track_list`)
       -> :func:`order_tracks` (the RSU policy's priorities, highest first)
-      -> DetectedObject offsets from the RSU's refPos (:func:`tracks_to_objects`)
+      -> DetectedObjectData values, offsets from the RSU's refPos, converted for all
+         tracks at once (``SdsmWriter.packer_from_world``; the same values as the
+         DetectedObjects of :func:`tracks_to_objects` give)
       -> SdsmPacker (exact UPER sizes, highest priority first, within the bucket)
       -> Channel (rate slots, token bucket, latency, loss) -> ego inbox
       -> decode_sdsm -> object_tokens (ego frame of the ego's pose estimate)
