@@ -72,9 +72,13 @@ def _sized_prefix(node: Any) -> int | None:
     return (1 if node.ext else 0) + _field_bits(node.hi - node.lo + 1)
 
 
-class _Generator:
-    """Writes one function per composite node (SEQUENCE, SEQUENCE OF, CHOICE); leaves
-    are inlined where their value is read."""
+class _Generated:
+    """Writes Python source with one function per composite node (SEQUENCE, SEQUENCE OF,
+    CHOICE), leaves inlined where their value is read, and compiles it; subclasses say
+    what a function does (:meth:`_define`). Shared by this checker and the generated
+    UPER codec (:mod:`coopdrive.v2x.fastuper`)."""
+
+    prefix = ""
 
     def __init__(self) -> None:
         self.namespace: dict[str, Any] = {"_NotPlain": _NotPlain}
@@ -82,7 +86,7 @@ class _Generator:
         self.names: dict[int, str] = {}  # id(node) -> its function's name
         self._ids = itertools.count()
 
-    def function_of(self, node: _Node) -> Callable[[Any], int]:
+    def function_of(self, node: _Node) -> Callable:
         name = self._function(node)
         exec("\n".join(self.lines), self.namespace)  # noqa: S102 - source generated from the schema only
         return self.namespace[name]
@@ -93,15 +97,27 @@ class _Generator:
         return name
 
     def _function(self, node: _Node) -> str:
-        """Name of the function checking ``node`` (written on first use)."""
+        """Name of the function for ``node`` (written on first use)."""
         if id(node) in self.names:
             return self.names[id(node)]
-        name = f"f{next(self._ids)}_{''.join(c if c.isalnum() else '_' for c in node.name)}"
+        name = f"{self.prefix}{next(self._ids)}_{''.join(c if c.isalnum() else '_' for c in node.name)}"
         self.names[id(node)] = name
+        self.lines += self._define(name, node) + [""]
+        return name
+
+    def _define(self, name: str, node: _Node) -> list[str]:  # pragma: no cover - interface
+        raise NotImplementedError
+
+
+class _Generator(_Generated):
+    """``f(value) -> bits``: the checker of a node, its UPER bit count if plain."""
+
+    prefix = "f"
+
+    def _define(self, name: str, node: _Node) -> list[str]:
         body: list[str] = []
         const = self._body(node, "v", body, 1)
-        self.lines += [f"def {name}(v):", "    b = 0", *body, f"    return b + {const}", ""]
-        return name
+        return [f"def {name}(v):", "    b = 0", *body, f"    return b + {const}"]
 
     def _body(self, node: _Node, var: str, out: list[str], depth: int) -> int:
         """Append to ``out`` the checks of ``var`` as ``node``; return its constant bits

@@ -27,10 +27,9 @@ the codec (:mod:`coopdrive.v2x.codec`) runs asn1tools exactly as before:
 from __future__ import annotations
 
 import functools
-import itertools
 from typing import Any, Callable
 
-from coopdrive.v2x.fastcheck import _GIVE_UP, _NotPlain, _sized_prefix
+from coopdrive.v2x.fastcheck import _GIVE_UP, _Generated, _sized_prefix
 from coopdrive.v2x.schema import (
     _Boolean, _Choice, _Enumerated, _field_bits, _Integer, _Node, _Null, _Octets, _Sequence,
     _SequenceOf, schema,
@@ -83,39 +82,6 @@ def source(type_name: str) -> str:
     enc.function_of(schema().node(type_name))
     dec.function_of(schema().node(type_name))
     return "\n".join(enc.lines + dec.lines)
-
-
-class _Generated:
-    """One function per composite node (SEQUENCE, SEQUENCE OF, CHOICE), leaves inlined."""
-
-    prefix = ""
-
-    def __init__(self) -> None:
-        self.namespace: dict[str, Any] = {"_NotPlain": _NotPlain}
-        self.lines: list[str] = []
-        self.names: dict[int, str] = {}
-        self._ids = itertools.count()
-
-    def function_of(self, node: _Node) -> Callable:
-        name = self._function(node)
-        exec("\n".join(self.lines), self.namespace)  # noqa: S102 - source generated from the schema only
-        return self.namespace[name]
-
-    def _const(self, value: Any) -> str:
-        name = f"K{next(self._ids)}"
-        self.namespace[name] = value
-        return name
-
-    def _function(self, node: _Node) -> str:
-        if id(node) in self.names:
-            return self.names[id(node)]
-        name = f"{self.prefix}{next(self._ids)}_{''.join(c if c.isalnum() else '_' for c in node.name)}"
-        self.names[id(node)] = name
-        self.lines += self._define(name, node) + [""]
-        return name
-
-    def _define(self, name: str, node: _Node) -> list[str]:  # pragma: no cover - interface
-        raise NotImplementedError
 
 
 class _Encoders(_Generated):
