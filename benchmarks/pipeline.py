@@ -101,8 +101,9 @@ def rl_collection(frames: int, num_envs: int) -> list[dict]:
         return {"env": label, "worlds": n_worlds, "env_steps": done, "env_steps_per_s": done / wall}
 
     out = [run(GymWrapper(coopdrive.gym_env(SCENARIO, rsu="rsu-all")), "gym_env via GymWrapper", 1)]
-    venv = coopdrive.vector_env(SCENARIO, num_envs=num_envs, rsu="rsu-all")
-    out.append(run(venv.to_torchrl(), f"vector_env({num_envs}).to_torchrl()", num_envs))
+    if hasattr(coopdrive, "vector_env"):  # a checkout from before the vector env measures the single env only
+        venv = coopdrive.vector_env(SCENARIO, num_envs=num_envs, rsu="rsu-all")
+        out.append(run(venv.to_torchrl(), f"vector_env({num_envs}).to_torchrl()", num_envs))
     return out
 
 
