@@ -53,6 +53,11 @@ def _wrap(angle: np.ndarray) -> np.ndarray:
     return (angle + np.pi) % (2.0 * np.pi) - np.pi
 
 
+def _boxes(d: Detections) -> np.ndarray:
+    """(D, 3) the detections' length, width, height [m] (one array built per scan)."""
+    return np.array([d.length, d.width, d.height]).T
+
+
 def _transposed(a: np.ndarray) -> np.ndarray:
     """The matrices of a (N, r, c) stack transposed, (N, c, r)."""
     return a.transpose(0, 2, 1)
@@ -153,6 +158,11 @@ class TrackStatus(enum.IntEnum):
     DELETED = 2  # gone; kept only in the tracker's last_deleted list
 
 
+# The statuses as plain ints for the per-scan comparisons: an IntEnum member compares the
+# same, but reading one off the class costs an enum lookup on every scan.
+_TENTATIVE, _CONFIRMED = int(TrackStatus.TENTATIVE), int(TrackStatus.CONFIRMED)
+
+
 @dataclass(frozen=True)
 class TrackSet:
     """The tracker's estimate at ``time_s``; all arrays have length T (row = track), by id."""
@@ -217,12 +227,15 @@ class _TrackTable:
         return self.ids.shape[0]
 
     def append(self, new: _TrackTable) -> None:
-        for f in fields(self):
-            setattr(self, f.name, np.concatenate([getattr(self, f.name), getattr(new, f.name)]))
+        for name in _TABLE_FIELDS:
+            setattr(self, name, np.concatenate([getattr(self, name), getattr(new, name)]))
 
     def keep(self, mask: np.ndarray) -> None:
-        for f in fields(self):
-            setattr(self, f.name, getattr(self, f.name)[mask])
+        for name in _TABLE_FIELDS:
+            setattr(self, name, getattr(self, name)[mask])
+
+
+_TABLE_FIELDS = tuple(f.name for f in fields(_TrackTable))  # dataclasses.fields() is slow to call per scan
 
 
 class Tracker:
@@ -239,6 +252,18 @@ class Tracker:
         # squared Mahalanobis gate: the chi-square quantile, 2 gammaincinv(k/2, p) (= scipy.stats.chi2.ppf)
         self.gate = float(2.0 * gammaincinv(self.dim_z / 2, self.config.gate_probability))
         self._fq_cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        c = self.config
+        # Per-scan constants, computed once with the expressions the scan used to evaluate
+        # each time (so the same floats): the heading filter's variance recursion
+        # var' = keep * var + add, a newborn's covariance and heading variance.
+        self._heading_var_keep = (1 - c.heading_gain) ** 2
+        self._heading_var_add = c.heading_gain ** 2 * c.measurement_heading_sigma_rad ** 2
+        self._birth_heading_var = c.measurement_heading_sigma_rad ** 2
+        var_v = (c.init_velocity_sigma_mps ** 2 if c.use_detected_velocity
+                 else max(c.init_velocity_sigma_mps, 10.0) ** 2)  # no velocity seen: up to ~20 m/s at 2 sigma
+        self._birth_P = np.diag([c.measurement_position_sigma_m ** 2] * 2 + [var_v] * 2)  # (4, 4)
+        self._no_match = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64),
+                          np.zeros((0, self.dim_z, self.dim_z)))  # read-only: indexed with, never written
         self.reset()
 
     def reset(self) -> None:
@@ -285,17 +310,17 @@ class Tracker:
             self.tracks.heading_var += (self.config.heading_drift_rad_per_s * dt) ** 2
         z = self._measurements(detections)  # (D, m)
         rows, cols, s_inv = self._associate(z)
-        missed = np.ones(len(self.tracks), dtype=bool)
-        missed[rows] = False
+        self.tracks.misses += 1  # a missed scan for all; _absorb resets the matched ones to 0
+        boxes = None
         if len(rows):
             self.filters.update(rows, z[cols], s_inv)
-            self._absorb(rows, detections, cols, t)
-        self.tracks.misses[missed] += 1
+            boxes = _boxes(detections)
+            self._absorb(rows, detections, cols, t, boxes)
         self._manage(t)
-        unmatched = np.ones(len(detections), dtype=bool)
-        unmatched[cols] = False
-        if unmatched.any():
-            self._birth(detections, np.flatnonzero(unmatched), t)
+        if len(cols) < len(detections):
+            unmatched = np.ones(len(detections), dtype=bool)
+            unmatched[cols] = False
+            self._birth(detections, np.flatnonzero(unmatched), t, _boxes(detections) if boxes is None else boxes)
 
     def _measurements(self, d: Detections) -> np.ndarray:
         if self.config.use_detected_velocity:
@@ -305,41 +330,55 @@ class Tracker:
     def _associate(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Gated Hungarian assignment of detections to tracks: matched track rows (M,),
         their detection rows (M,), and those tracks' inverse innovation covariances (M, m, m)."""
-        none = np.zeros(0, dtype=np.int64)
         if not len(self.tracks) or len(z) == 0:
-            return none, none, np.zeros((0, self.dim_z, self.dim_z))
+            return self._no_match
         x, p, m = self.filters.x, self.filters.P, self.dim_z
         s_inv = np.linalg.inv(p[:, :m, :m] + self.R)  # (T, m, m): H P H^T + R, H selects the first m
         innov = z[None, :, :] - x[:, None, :m]  # (T, D, m)
-        d2 = np.einsum("tdm,tmn,tdn->td", innov, s_inv, innov)
-        cost = np.where(d2 <= self.gate, d2, NO_MATCH_COST)
-        rows, cols = linear_sum_assignment(cost)
-        ok = cost[rows, cols] < NO_MATCH_COST
-        rows, cols = rows[ok], cols[ok]
+        # squared Mahalanobis distances (T, D): innov^T S^-1 innov as one stacked product
+        # and a two-operand sum (a three-operand einsum costs 3x; d2 only decides the gate
+        # and the assignment, and reaches no output)
+        d2 = np.einsum("tdm,tdm->td", innov @ s_inv, innov)
+        inside = d2 <= self.gate
+        rows, cols = np.nonzero(inside)  # rows ascending, as linear_sum_assignment returns them
+        r, c = rows.tolist(), cols.tolist()
+        if len(set(r)) < len(r) or len(set(c)) < len(c):
+            # Some track or detection has two candidates: solve the assignment. Otherwise the
+            # gated pairs are the answer: every gated pair saves NO_MATCH_COST, so the optimal
+            # assignment contains all of them when no two share a row or a column.
+            cost = np.where(inside, d2, NO_MATCH_COST)
+            rows, cols = linear_sum_assignment(cost)
+            ok = cost[rows, cols] < NO_MATCH_COST
+            rows, cols = rows[ok], cols[ok]
         return rows, cols, s_inv[rows]
 
-    def _absorb(self, rows: np.ndarray, d: Detections, cols: np.ndarray, t: float) -> None:
+    def _absorb(self, rows: np.ndarray, d: Detections, cols: np.ndarray, t: float, boxes: np.ndarray) -> None:
         """The bookkeeping and smoothing of tracks ``rows`` matched to detections ``cols``
-        (their filters are already updated)."""
+        (their filters are already updated); ``boxes`` (D, 3) the detections' sizes."""
         c, tr = self.config, self.tracks
-        tr.hits[rows] += 1
+        hits = tr.hits[rows] + 1
+        tr.hits[rows] = hits
         tr.misses[rows] = 0
         tr.last_update_s[rows] = t
         # heading: undo a 180-degree flip relative to the track, then a circular average
         old = tr.heading[rows]
-        h = d.heading[cols].astype(np.float64)
-        h = np.where(np.abs(_wrap(h - old)) > np.pi / 2, h + np.pi, h)
-        g = c.heading_gain
-        smoothed = _wrap(old + g * _wrap(h - old))
-        tr.heading_var[rows] = (1 - g) ** 2 * tr.heading_var[rows] + g ** 2 * c.measurement_heading_sigma_rad ** 2
+        h = np.asarray(d.heading[cols], dtype=np.float64)
+        dh = _wrap(h - old)
+        flip = np.abs(dh) > np.pi / 2
+        if flip.any():  # (else h and so dh stay as they are)
+            h = np.where(flip, h + np.pi, h)
+            dh = _wrap(h - old)
+        smoothed = _wrap(old + c.heading_gain * dh)
+        tr.heading_var[rows] = self._heading_var_keep * tr.heading_var[rows] + self._heading_var_add
         tr.heading[rows] = self._heading_along_motion(smoothed, self.filters.x[rows, 2:])
-        slot = tr.n_sizes[rows] % tr.sizes.shape[1]
-        tr.sizes[rows, slot] = np.stack([d.length[cols], d.width[cols], d.height[cols]], axis=1)
-        tr.n_sizes[rows] += 1
+        n_sizes = tr.n_sizes[rows]
+        tr.sizes[rows, n_sizes % tr.sizes.shape[1]] = boxes[cols]
+        tr.n_sizes[rows] = n_sizes + 1
         tr.class_votes[rows, d.classes[cols].astype(np.int64)] += 1  # rows are unique
         tr.truth_id[rows] = d.truth_id[cols]
-        confirm = rows[(tr.status[rows] == TrackStatus.TENTATIVE) & (tr.hits[rows] >= c.confirm_hits)]
-        tr.status[confirm] = TrackStatus.CONFIRMED
+        tentative = tr.status[rows] == _TENTATIVE
+        if tentative.any():  # (most scans match confirmed tracks only)
+            tr.status[rows[tentative & (hits >= c.confirm_hits)]] = _CONFIRMED
 
     def _heading_along_motion(self, heading: np.ndarray, velocity: np.ndarray) -> np.ndarray:
         """``heading`` (N,) [rad], flipped by pi where a clearly moving target's velocity
@@ -347,14 +386,14 @@ class Tracker:
         vx, vy = velocity[:, 0], velocity[:, 1]
         against = ((np.hypot(vx, vy) >= self.config.min_speed_for_heading_mps)
                    & (np.abs(_wrap(heading - np.arctan2(vy, vx))) > np.pi / 2))
-        return np.where(against, _wrap(heading + np.pi), heading)
+        return np.where(against, _wrap(heading + np.pi), heading) if against.any() else heading
 
     def _manage(self, t: float) -> None:
         """Delete tracks that missed too often, coasted too long or grew too uncertain."""
         c, tr = self.config, self.tracks
         p = self.filters.P
         too_vague = np.maximum(p[:, 0, 0], p[:, 1, 1]) > c.max_position_sigma_m ** 2
-        dead = too_vague | np.where(tr.status == TrackStatus.TENTATIVE,
+        dead = too_vague | np.where(tr.status == _TENTATIVE,
                                     tr.misses > c.max_tentative_misses,
                                     t - tr.last_update_s > c.coast_time_s + 1e-9)
         self.last_deleted = tr.ids[dead].tolist()
@@ -362,29 +401,27 @@ class Tracker:
             self.tracks.keep(~dead)
             self.filters.keep(~dead)
 
-    def _birth(self, d: Detections, cols: np.ndarray, t: float) -> None:
-        """A new tentative track (confirmed at once if ``confirm_hits`` is 1) per detection ``cols``."""
+    def _birth(self, d: Detections, cols: np.ndarray, t: float, boxes: np.ndarray) -> None:
+        """A new tentative track (confirmed at once if ``confirm_hits`` is 1) per detection
+        ``cols``; ``boxes`` (D, 3) the detections' sizes."""
         c, n = self.config, len(cols)
         x = np.zeros((n, 4))
         x[:, :2] = d.position[cols]
         if c.use_detected_velocity:
             x[:, 2:] = d.velocity[cols]
-        var_v = (c.init_velocity_sigma_mps ** 2 if c.use_detected_velocity
-                 else max(c.init_velocity_sigma_mps, 10.0) ** 2)  # no velocity seen: up to ~20 m/s at 2 sigma
-        p = np.broadcast_to(np.diag([c.measurement_position_sigma_m ** 2] * 2 + [var_v] * 2), (n, 4, 4))
-        self.filters.append(x, p.copy())
+        self.filters.append(x, np.repeat(self._birth_P[None], n, axis=0))
         sizes = np.zeros((n, c.size_window, 3))
-        sizes[:, 0] = np.stack([d.length[cols], d.width[cols], d.height[cols]], axis=1)
+        sizes[:, 0] = boxes[cols]
         votes = np.zeros((n, N_CLASSES), np.int64)
         votes[np.arange(n), d.classes[cols].astype(np.int64)] = 1
-        status = TrackStatus.CONFIRMED if c.confirm_hits <= 1 else TrackStatus.TENTATIVE
+        status = _CONFIRMED if c.confirm_hits <= 1 else _TENTATIVE
         ones, times = np.ones(n, np.int64), np.full(n, t)
         self.tracks.append(_TrackTable(
             ids=np.arange(self.next_id, self.next_id + n, dtype=np.int64),
             status=np.full(n, status, np.int8), born_s=times, last_update_s=times.copy(),
             hits=ones, misses=np.zeros(n, np.int64),
             heading=self._heading_along_motion(d.heading[cols].astype(np.float64), x[:, 2:]),
-            heading_var=np.full(n, c.measurement_heading_sigma_rad ** 2),
+            heading_var=np.full(n, self._birth_heading_var),
             sizes=sizes, n_sizes=ones.copy(), class_votes=votes,
             truth_id=d.truth_id[cols].astype(np.int64)))
         self.next_id += n
@@ -394,7 +431,7 @@ class Tracker:
         """The current tracks (confirmed only unless asked), sorted by id."""
         tr = self.tracks
         rows = (np.arange(len(tr)) if include_tentative
-                else np.flatnonzero(tr.status == TrackStatus.CONFIRMED))  # fancy indexing: copies
+                else np.flatnonzero(tr.status == _CONFIRMED))  # fancy indexing: copies
         t = 0.0 if self.time_s is None else self.time_s
         x, p = self.filters.x[rows], self.filters.P[rows]
         n_sizes = np.minimum(tr.n_sizes[rows], tr.sizes.shape[1])

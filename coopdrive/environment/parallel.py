@@ -37,7 +37,7 @@ from coopdrive.geometry import box_corners, rotate, world_to_frame, wrap_angle
 from coopdrive.environment.broadcast import ego_bsm, map_message
 from coopdrive.environment.checks import checked_action, checked_seed
 from coopdrive.environment.onboard import Onboard
-from coopdrive.environment.roadside import MAX_TRACKS, Roadside, routes_ahead
+from coopdrive.environment.roadside import MAX_TRACKS, Roadside
 from coopdrive.environment.seeds import episode_seeds
 from coopdrive.layout import RSU_ROUTE_POINTS, EgoFeature, TrackFeature
 from coopdrive.metrics.outcome import ego_done, judge_crash
@@ -60,6 +60,21 @@ ACTION_HIGH = np.array([20.0, 10.0], dtype=np.float32)  # 20 m per 0.5 s = 40 m/
 STATE_ROWS = 64  # road users in ``state()``
 STATE_FEATURES = 9  # x, y, vx, vy, sin, cos, length, width, class
 HIDDEN_RADIUS_M = 40.0  # [m] road users this close to an ego count for "hidden but tracked"
+# Route points ahead of an ego, sampled once per step for both readers: the ego's context
+# takes the first ROUTE_AHEAD_POINTS, the RSU observation the first RSU_ROUTE_POINTS
+# (np.interp is elementwise, so a prefix of the longer sampling is the shorter one).
+AHEAD_POINTS = max(ROUTE_AHEAD_POINTS, RSU_ROUTE_POINTS)
+
+
+def _heading_steps(headings: np.ndarray) -> np.ndarray:
+    """(F,) [rad] the steps between consecutive headings (F + 1,), unwrapped: equal to
+    ``np.diff(np.unwrap(headings))``, without np.unwrap's dozen calls where no step
+    reaches pi (then np.unwrap corrects nothing; a correction-free unwrap differs from
+    the input only in the sign of a zero, which no reward term sees)."""
+    steps = np.diff(headings)
+    if (np.abs(steps) < np.pi).all():
+        return steps
+    return np.diff(np.unwrap(headings))
 
 
 def _mask_space(n: int) -> spaces.Box:
@@ -180,6 +195,7 @@ class CoopDriveEnv(ParallelEnv):
             rs.scan(self.snapshot, self.rng_sense)
         self._statuses = self._ego_statuses()
         self.progress = {n: self._statuses[i].progress_m for i, n in enumerate(self.ego_names)}
+        self._ahead: dict[int, np.ndarray] = {}  # ego index -> route points ahead at its progress
         self.motion = {n: [self._speed_heading(i)] for i, n in enumerate(self.ego_names)}
         # (this policy step's speed, the previous step's) per ego [m/s]: its ego status
         self.ego_speeds = {n: (ego_speed_mps(self.snapshot, self.snapshot.ego_rows[i]), None)
@@ -311,7 +327,7 @@ class CoopDriveEnv(ParallelEnv):
             status = self._statuses[i]
             row = self.snapshot.ego_rows[i]
             speeds, headings = (np.array(v) for v in zip(*self.motion[name]))
-            yaw = np.diff(np.unwrap(headings)) / FRAME_DT_S
+            yaw = _heading_steps(headings) / FRAME_DT_S
             jerk, lateral = comfort_terms(speeds, yaw, FRAME_DT_S)
             ttc = time_to_collision(self.snapshot, row)
             self.ttc[name] = ttc
@@ -328,6 +344,7 @@ class CoopDriveEnv(ParallelEnv):
                 "ttc": max(0.0, 1.0 - ttc / rw.ttc_threshold_s),
             }
             self.progress[name] = status.progress_m
+            self._ahead.pop(i, None)
             terms_of[name] = terms
             rewards[name] = rw.weighted(terms)
             terminations[name] = ego_done(status)
@@ -354,9 +371,20 @@ class CoopDriveEnv(ParallelEnv):
             if self.observe_ego_status:
                 obs["ego_status"] = ego_status(*self.ego_speeds[agent])  # (2,) float32
             return obs
-        live_routes = [self.world.route(i) for i in range(len(self.ego_names))]
-        progress = np.array([self.progress[n] for n in self.ego_names])
-        return self.roadside[agent].observation(self.world.time_s, self.ego_names, routes_ahead(live_routes, progress))
+        routes = np.array([self._route_ahead(i)[:RSU_ROUTE_POINTS] for i in range(len(self.ego_names))])
+        return self.roadside[agent].observation(self.world.time_s, self.ego_names, routes.reshape(-1, RSU_ROUTE_POINTS, 2))
+
+    def _route_ahead(self, i: int) -> np.ndarray:
+        """(AHEAD_POINTS, 2) world points every ROUTE_SPACING_M along ego i's route from its
+        current arc length (clamped to the route): its intent for the RSUs, its route for
+        its context. Sampled once per step, on the first read."""
+        pts = self._ahead.get(i)
+        if pts is None:
+            route = self.world.route(i)
+            s0 = self.progress[self.ego_names[i]]
+            pts, _ = route.pose_at(np.clip(s0 + ROUTE_SPACING_M * np.arange(AHEAD_POINTS), 0.0, route.length))
+            self._ahead[i] = pts
+        return pts
 
     def _info(self, agent: str, terms: dict[str, float], sent: int) -> dict[str, Any]:
         """Per-agent info; the same keys at reset and every step (TorchRL drops keys that
@@ -389,14 +417,15 @@ class CoopDriveEnv(ParallelEnv):
         near = np.hypot(*(snap.position - snap.position[row]).T) <= HIDDEN_RADIUS_M
         near[row] = False
         visible = self.onboard[self.ego_names[i]].visible
-        hidden = near & ~visible[: len(snap)]
+        hidden_ids = snap.ids[near & ~visible[: len(snap)]].tolist()
+        if not hidden_ids:
+            return 0, 0
         tracked_ids = set()
         for rs in self.roadside.values():
             t = rs.confirmed()
             if t is not None:
-                tracked_ids |= set(int(x) for x in t.truth_id if x >= 0)
-        tracked = np.isin(snap.ids, np.fromiter(tracked_ids, dtype=np.int64, count=len(tracked_ids)))
-        return int(hidden.sum()), int((hidden & tracked).sum())
+                tracked_ids.update(x for x in t.truth_id.tolist() if x >= 0)  # < 0: a false alarm's track
+        return len(hidden_ids), sum(1 for x in hidden_ids if x in tracked_ids)
 
     def ego_context(self, agent: str, privileged: bool = False) -> EgoContext:
         """What a scripted policy for ``agent`` may know (see :mod:`.context`); the
@@ -407,7 +436,7 @@ class CoopDriveEnv(ParallelEnv):
         snap, row, ob = self.snapshot, self.snapshot.ego_rows[i], self.onboard[agent]
         route = self.world.route(i)
         s0 = self.progress[agent]
-        pts, _ = route.pose_at(np.clip(s0 + ROUTE_SPACING_M * np.arange(ROUTE_AHEAD_POINTS), 0.0, route.length))
+        pts = self._route_ahead(i)[:ROUTE_AHEAD_POINTS]
         fix = ob.fix
         heading = float(snap.heading[row])
         seen = np.flatnonzero(ob.visible[: len(snap)])

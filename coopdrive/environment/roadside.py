@@ -11,8 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from coopdrive.conventions import ROUTE_SPACING_M
-from coopdrive.layout import MAX_AGE_S, RSU_ROUTE_POINTS, EgoFeature, TrackFeature
+from coopdrive.layout import MAX_AGE_S, EgoFeature, TrackFeature
 from coopdrive.sensors.config import RsuSensorConfig, TrackerConfig
 from coopdrive.sensors.rsu import RsuSensor
 from coopdrive.sim.truth import ObjectClass, Occluder, Snapshot
@@ -75,21 +74,23 @@ class Roadside:
     def _assign_slots(self, tracks: TrackSet) -> np.ndarray:
         """(T,) slot of each track: existing tracks keep theirs, new ones take free slots
         (lowest first); tracks beyond MAX_TRACKS get -1 (nearest to the RSU win)."""
-        alive = set(int(i) for i in tracks.ids)
-        self.slots[[k for k in range(MAX_TRACKS) if self.slots[k] not in alive]] = -1
-        slot_of = {int(tid): k for k, tid in enumerate(self.slots) if tid >= 0}
-        order = np.argsort(np.hypot(*(tracks.position - self.position).T), kind="stable")
-        out = np.full(len(tracks), -1, dtype=np.int64)
-        for j in order:
-            tid = int(tracks.ids[j])
-            if tid not in slot_of:
-                free = np.flatnonzero(self.slots < 0)
-                if not free.size:
+        # on Python lists: a few dozen entries, where numpy's per-call cost would dominate
+        ids = tracks.ids.tolist()
+        alive = set(ids)
+        slots = [tid if tid in alive else -1 for tid in self.slots.tolist()]
+        slot_of = {tid: k for k, tid in enumerate(slots) if tid >= 0}
+        free = iter([k for k, tid in enumerate(slots) if tid < 0])  # lowest first
+        out = [-1] * len(ids)
+        for j in np.argsort(np.hypot(*(tracks.position - self.position).T), kind="stable").tolist():
+            k = slot_of.get(ids[j])
+            if k is None:
+                k = next(free, None)
+                if k is None:
                     continue
-                self.slots[free[0]] = tid
-                slot_of[tid] = int(free[0])
-            out[j] = slot_of[tid]
-        return out
+                slots[k] = ids[j]
+            out[j] = k
+        self.slots[:] = slots
+        return np.array(out, dtype=np.int64)
 
     # ------------------------------------------------------------------ observation
     def observation(self, now_s: float, ego_names: tuple[str, ...], routes_ahead: np.ndarray) -> dict[str, np.ndarray]:
@@ -99,25 +100,21 @@ class Roadside:
         t = self.confirmed()
         if t is not None and len(t):
             slot = self._assign_slots(t)
-            for j in np.flatnonzero(slot >= 0):
-                k = slot[j]
-                tid = int(t.ids[j])
-                row = tracks_obs[k]
-                row[TrackFeature.X : TrackFeature.Y + 1] = t.position[j] - self.position
-                row[TrackFeature.VX : TrackFeature.VY + 1] = t.velocity[j]
-                row[TrackFeature.SIN_HEADING] = np.sin(t.heading[j])
-                row[TrackFeature.COS_HEADING] = np.cos(t.heading[j])
-                row[TrackFeature.LENGTH] = t.length[j]
-                row[TrackFeature.WIDTH] = t.width[j]
-                cls = int(t.classes[j])
-                row[TrackFeature.IS_VEHICLE] = cls == ObjectClass.VEHICLE
-                row[TrackFeature.IS_PEDESTRIAN] = cls == ObjectClass.PEDESTRIAN
-                row[TrackFeature.IS_CYCLIST] = cls == ObjectClass.CYCLIST
-                row[TrackFeature.POS_SIGMA] = float(np.hypot(*t.position_sigma[j]))
-                sent = self.last_sent.get(tid)
-                row[TrackFeature.SINCE_SENT] = MAX_AGE_S if sent is None else min(now_s - sent, MAX_AGE_S)
-                row[TrackFeature.AGE] = min(float(t.age_s[j]), MAX_AGE_S)
-                tracks_mask[k] = True
+            j = np.flatnonzero(slot >= 0)
+            k = slot[j]
+            cls = t.classes[j]
+            sent = [self.last_sent.get(tid) for tid in t.ids[j].tolist()]
+            # all rows at once, in float64 as the features are computed, cast to float32 on
+            # the one assignment (TrackFeature's columns are 0..13 in this order)
+            tracks_obs[k] = np.column_stack([
+                t.position[j] - self.position, t.velocity[j],  # X, Y, VX, VY
+                np.sin(t.heading[j]), np.cos(t.heading[j]), t.length[j], t.width[j],
+                cls == ObjectClass.VEHICLE, cls == ObjectClass.PEDESTRIAN, cls == ObjectClass.CYCLIST,
+                np.hypot(t.position_sigma[j, 0], t.position_sigma[j, 1]),  # POS_SIGMA
+                [MAX_AGE_S if ts is None else min(now_s - ts, MAX_AGE_S) for ts in sent],  # SINCE_SENT
+                np.minimum(t.age_s[j], MAX_AGE_S),  # AGE
+            ])
+            tracks_mask[k] = True
         egos = np.zeros((len(ego_names), len(EgoFeature)), np.float32)
         egos_mask = np.zeros(len(ego_names), bool)
         for e, name in enumerate(ego_names):
@@ -167,12 +164,3 @@ def _select(t: TrackSet, rows: np.ndarray) -> TrackSet:
     fields = {k: v for k, v in vars(t).items()}
     return TrackSet(**{k: (v if k == "time_s" else v[rows]) for k, v in fields.items()})
 
-
-def routes_ahead(routes, progress: np.ndarray) -> np.ndarray:
-    """(E, RSU_ROUTE_POINTS, 2) world points every ROUTE_SPACING_M along each ego's route,
-    starting at its current arc length (the RSU's view of each ego's intent)."""
-    out = np.zeros((len(routes), RSU_ROUTE_POINTS, 2))
-    for e, (route, s) in enumerate(zip(routes, progress)):
-        pts, _ = route.pose_at(np.clip(s + ROUTE_SPACING_M * np.arange(RSU_ROUTE_POINTS), 0.0, route.length))
-        out[e] = pts
-    return out

@@ -8,6 +8,7 @@ docstring. One :class:`Gnss` per ego: the bias and the walk are state.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -56,18 +57,20 @@ class Gnss:
         self.heading_walk = 0.0  # heading random-walk state [rad]
         self.last_time_s: float | None = None
 
-    def _advance_walk(self, time_s: float, rng: np.random.Generator) -> None:
+    def _advance_walk(self, time_s: float, w: np.ndarray) -> None:
+        """Advance the walk to ``time_s`` with the standard normal draws ``w`` (3,)."""
         c = self.config
         dt = 0.0 if self.last_time_s is None else max(time_s - self.last_time_s, 0.0)
         self.last_time_s = time_s
-        w = rng.standard_normal(3)  # drawn every fix so the stream does not depend on dt
         if dt == 0.0:
             return
+        if c.position_random_walk_m_per_sqrt_s == 0.0 and c.heading_random_walk_rad_per_sqrt_s == 0.0:
+            return  # no walk: a * 0 + gain * 0 * w is +0 for every draw, the state stays the zeros it is
         if c.random_walk_time_constant_s > 0:  # Gauss-Markov: decays to 0, steady sigma rw*sqrt(tau/2)
             a = float(np.exp(-dt / c.random_walk_time_constant_s))
-            gain = np.sqrt(c.random_walk_time_constant_s / 2.0 * (1.0 - a * a))
+            gain = math.sqrt(c.random_walk_time_constant_s / 2.0 * (1.0 - a * a))
         else:  # pure random walk: variance grows as rw^2 * t
-            a, gain = 1.0, np.sqrt(dt)
+            a, gain = 1.0, math.sqrt(dt)  # (sqrt is correctly rounded in math and numpy alike)
         self.walk = a * self.walk + gain * c.position_random_walk_m_per_sqrt_s * w[:2]
         self.heading_walk = a * self.heading_walk + gain * c.heading_random_walk_rad_per_sqrt_s * w[2]
 
@@ -75,8 +78,11 @@ class Gnss:
                 rng: np.random.Generator) -> GnssFix:
         """A fix of the true pose (``position`` (2,) [m], ``heading`` [rad]) at ``time_s``."""
         c = self.config
-        self._advance_walk(float(time_s), rng)
-        white = rng.standard_normal(3)
+        # six draws per fix, whatever dt (so the stream does not depend on it): the walk's
+        # three, then the white noise's three; one call gives the same numbers as two
+        draws = rng.standard_normal(6)
+        self._advance_walk(float(time_s), draws[:3])
+        white = draws[3:]
         pos = np.asarray(position, dtype=np.float64) + self.bias + self.walk + white[:2] * c.position_sigma_m
         head = float(heading) + self.heading_bias + self.heading_walk + white[2] * c.heading_sigma_rad
         if not -np.pi <= head < np.pi:  # wrap only when needed: an exact GNSS returns the truth bit for bit
