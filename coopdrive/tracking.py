@@ -334,11 +334,13 @@ class Tracker:
             return self._no_match
         x, p, m = self.filters.x, self.filters.P, self.dim_z
         s_inv = np.linalg.inv(p[:, :m, :m] + self.R)  # (T, m, m): H P H^T + R, H selects the first m
-        innov = z[None, :, :] - x[:, None, :m]  # (T, D, m)
+        # innovations laid out (T, m, D), detections along the last axis: the subtraction
+        # then runs in loops of D rather than of m (the values are the same either way)
+        innov = np.ascontiguousarray(z.T)[None] - x[:, :m, None]
         # squared Mahalanobis distances (T, D): innov^T S^-1 innov as one stacked product
         # and a two-operand sum (a three-operand einsum costs 3x; d2 only decides the gate
         # and the assignment, and reaches no output)
-        d2 = np.einsum("tdm,tdm->td", innov @ s_inv, innov)
+        d2 = np.einsum("tmd,tmd->td", s_inv @ innov, innov)
         inside = d2 <= self.gate
         rows, cols = np.nonzero(inside)  # rows ascending, as linear_sum_assignment returns them
         r, c = rows.tolist(), cols.tolist()
@@ -427,21 +429,31 @@ class Tracker:
         self.next_id += n
 
     # ------------------------------------------------------------------ output
-    def track_set(self, include_tentative: bool = False) -> TrackSet:
-        """The current tracks (confirmed only unless asked), sorted by id."""
+    def track_set(self, include_tentative: bool = False,
+                  within: tuple[np.ndarray, float] | None = None) -> TrackSet:
+        """The current tracks (confirmed only unless asked), sorted by id; with ``within``
+        = (centre (2,) [m], radius [m]) only those whose position lies within ``radius``
+        of ``centre`` (the same tracks and numbers as selecting them afterwards)."""
         tr = self.tracks
         rows = (np.arange(len(tr)) if include_tentative
                 else np.flatnonzero(tr.status == _CONFIRMED))  # fancy indexing: copies
         t = 0.0 if self.time_s is None else self.time_s
         x, p = self.filters.x[rows], self.filters.P[rows]
-        n_sizes = np.minimum(tr.n_sizes[rows], tr.sizes.shape[1])
-        # unfilled ring slots are zeros: summing all slots adds exact zeros
-        size = tr.sizes[rows].sum(axis=1) / n_sizes[:, None]
         vel, pv = x[:, 2:], p[:, 2:, 2:]
         speed = np.hypot(vel[:, 0], vel[:, 1])
         u = vel / np.maximum(speed, MIN_SPEED_FOR_DIRECTION_MPS)[:, None]
+        # over all the chosen tracks before ``within``: einsum's rounding for a row can
+        # depend on how many rows it is given (one row takes another loop)
         along = np.einsum("ti,tij,tj->t", u, pv, u)
         speed_var = np.where(speed > MIN_SPEED_FOR_DIRECTION_MPS, along, np.trace(pv, axis1=1, axis2=2) / 2)
+        if within is not None and len(rows):
+            centre, radius = within
+            keep = np.flatnonzero(np.hypot(*(x[:, :2] - centre).T) <= radius)
+            rows, x, p, speed_var = rows[keep], x[keep], p[keep], speed_var[keep]
+            vel, pv = x[:, 2:], p[:, 2:, 2:]
+        n_sizes = np.minimum(tr.n_sizes[rows], tr.sizes.shape[1])
+        # unfilled ring slots are zeros: summing all slots adds exact zeros
+        size = tr.sizes[rows].sum(axis=1) / n_sizes[:, None]
         size_sigma = (self.config.measurement_size_sigma_frac * size / np.sqrt(np.maximum(n_sizes, 1))[:, None])
         return TrackSet(
             time_s=t, ids=tr.ids[rows], status=tr.status[rows],

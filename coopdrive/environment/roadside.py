@@ -24,6 +24,8 @@ from coopdrive.v2x.send_path import rsu_source_id, send_tracks, track_list
 from coopdrive.v2x.writer import SdsmWriter
 
 MAX_TRACKS = 32  # [1] track slots in the RSU observation and action
+# the one-hot classes as plain ints: an enum member read off its class costs a lookup per read
+_VEHICLE, _PEDESTRIAN, _CYCLIST = int(ObjectClass.VEHICLE), int(ObjectClass.PEDESTRIAN), int(ObjectClass.CYCLIST)
 
 
 class Roadside:
@@ -63,12 +65,9 @@ class Roadside:
         """Confirmed tracks still inside the sensor's range, as of the last scan (None
         before the first); built on the first read after a scan."""
         if self._tracks is None and self.scanned:
-            t = self.tracker.track_set()
             # The tracker coasts a track that left coverage; an RSU does not report what it
             # can no longer see. Filtered once here: every reader this step shares it.
-            if len(t):
-                t = _select(t, np.flatnonzero(np.hypot(*(t.position - self.position).T) <= self.config.range_m))
-            self._tracks = t
+            self._tracks = self.tracker.track_set(within=(self.position, self.config.range_m))
         return self._tracks
 
     def _assign_slots(self, tracks: TrackSet) -> np.ndarray:
@@ -109,7 +108,7 @@ class Roadside:
             tracks_obs[k] = np.column_stack([
                 t.position[j] - self.position, t.velocity[j],  # X, Y, VX, VY
                 np.sin(t.heading[j]), np.cos(t.heading[j]), t.length[j], t.width[j],
-                cls == ObjectClass.VEHICLE, cls == ObjectClass.PEDESTRIAN, cls == ObjectClass.CYCLIST,
+                cls == _VEHICLE, cls == _PEDESTRIAN, cls == _CYCLIST,
                 np.hypot(t.position_sigma[j, 0], t.position_sigma[j, 1]),  # POS_SIGMA
                 [MAX_AGE_S if ts is None else min(now_s - ts, MAX_AGE_S) for ts in sent],  # SINCE_SENT
                 np.minimum(t.age_s[j], MAX_AGE_S),  # AGE
@@ -159,8 +158,4 @@ class Roadside:
         return result
 
 
-def _select(t: TrackSet, rows: np.ndarray) -> TrackSet:
-    """The tracks in ``rows``, in that order."""
-    fields = {k: v for k, v in vars(t).items()}
-    return TrackSet(**{k: (v if k == "time_s" else v[rows]) for k, v in fields.items()})
 
