@@ -123,4 +123,6 @@ def comfort_terms(speeds: np.ndarray, yaw_rates: np.ndarray, dt_s: float) -> tup
     accel = np.diff(speeds) / dt_s  # (F,)
     jerk = np.diff(accel) / dt_s if accel.size > 1 else np.zeros(1)
     lateral = speeds[1:] * yaw_rates[-accel.size:] if accel.size else np.zeros(1)
-    return float(np.mean(np.abs(jerk))), float(np.mean(np.abs(lateral)))
+    # sum / size is np.mean's own arithmetic (the same reduction, then one division),
+    # without its per-call bookkeeping
+    return float(np.abs(jerk).sum() / jerk.size), float(np.abs(lateral).sum() / lateral.size)
