@@ -320,7 +320,7 @@ class Tracker:
         if len(cols) < len(detections):
             unmatched = np.ones(len(detections), dtype=bool)
             unmatched[cols] = False
-            self._birth(detections, np.flatnonzero(unmatched), t, _boxes(detections) if boxes is None else boxes)
+            self._birth(detections, z, np.flatnonzero(unmatched), t, _boxes(detections) if boxes is None else boxes)
 
     def _measurements(self, d: Detections) -> np.ndarray:
         if self.config.use_detected_velocity:
@@ -403,14 +403,15 @@ class Tracker:
             self.tracks.keep(~dead)
             self.filters.keep(~dead)
 
-    def _birth(self, d: Detections, cols: np.ndarray, t: float, boxes: np.ndarray) -> None:
+    def _birth(self, d: Detections, z: np.ndarray, cols: np.ndarray, t: float, boxes: np.ndarray) -> None:
         """A new tentative track (confirmed at once if ``confirm_hits`` is 1) per detection
-        ``cols``; ``boxes`` (D, 3) the detections' sizes."""
+        ``cols``; ``z`` (D, m) the measurements, ``boxes`` (D, 3) the detections' sizes."""
         c, n = self.config, len(cols)
-        x = np.zeros((n, 4))
-        x[:, :2] = d.position[cols]
-        if c.use_detected_velocity:
-            x[:, 2:] = d.velocity[cols]
+        if self.dim_z == 4:  # the measurement is the state: position, then velocity
+            x = np.asarray(z[cols], dtype=np.float64)
+        else:  # position only: the velocity starts at 0
+            x = np.zeros((n, 4))
+            x[:, :2] = z[cols]
         self.filters.append(x, np.repeat(self._birth_P[None], n, axis=0))
         sizes = np.zeros((n, c.size_window, 3))
         sizes[:, 0] = boxes[cols]
@@ -422,10 +423,10 @@ class Tracker:
             ids=np.arange(self.next_id, self.next_id + n, dtype=np.int64),
             status=np.full(n, status, np.int8), born_s=times, last_update_s=times.copy(),
             hits=ones, misses=np.zeros(n, np.int64),
-            heading=self._heading_along_motion(d.heading[cols].astype(np.float64), x[:, 2:]),
+            heading=self._heading_along_motion(np.asarray(d.heading[cols], dtype=np.float64), x[:, 2:]),
             heading_var=np.full(n, self._birth_heading_var),
             sizes=sizes, n_sizes=ones.copy(), class_votes=votes,
-            truth_id=d.truth_id[cols].astype(np.int64)))
+            truth_id=np.asarray(d.truth_id[cols], dtype=np.int64)))
         self.next_id += n
 
     # ------------------------------------------------------------------ output

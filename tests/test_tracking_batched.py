@@ -166,3 +166,55 @@ def test_the_retired_numpy_backend_points_to_batched():
     with pytest.raises(ConfigError, match="kalman_backend='numpy'.*replaced by 'batched'"):
         from_dict(TrackerConfig, {"kalman_backend": "numpy"})
     assert TrackerConfig().kalman_backend == "batched"
+
+
+def test_association_is_the_full_gated_assignment(world_stream):
+    """The gated pairs are taken as they are when no track or detection has two, and
+    linear_sum_assignment decides otherwise: either way, the pairs of the full Hungarian
+    assignment on the gated cost matrix, in its order (rows ascending)."""
+    from scipy.optimize import linear_sum_assignment
+
+    from coopdrive.tracking import NO_MATCH_COST
+
+    tracker, ways = Tracker(TrackerConfig()), {"shortcut": 0, "solved": 0}
+    associate = tracker._associate
+
+    def checked(z):  # called by update on the predicted state
+        got_rows, got_cols, got_s_inv = associate(z)
+        if len(tracker.tracks) and len(z):
+            x, p, m = tracker.filters.x, tracker.filters.P, tracker.dim_z
+            s_inv = np.linalg.inv(p[:, :m, :m] + tracker.R)
+            innov = z[None, :, :] - x[:, None, :m]
+            d2 = np.einsum("tdm,tmn,tdn->td", innov, s_inv, innov)
+            cost = np.where(d2 <= tracker.gate, d2, NO_MATCH_COST)
+            rows, cols = linear_sum_assignment(cost)
+            ok = cost[rows, cols] < NO_MATCH_COST
+            np.testing.assert_array_equal(got_rows, rows[ok])
+            np.testing.assert_array_equal(got_cols, cols[ok])
+            assert got_s_inv.tobytes() == s_inv[rows[ok]].tobytes()
+            r, c = np.nonzero(d2 <= tracker.gate)
+            unique = len(set(r.tolist())) == len(r) and len(set(c.tolist())) == len(c)
+            ways["shortcut" if unique else "solved"] += 1
+        return got_rows, got_cols, got_s_inv
+
+    tracker._associate = checked
+    for stream in (synthetic_stream(0), synthetic_stream(1, n_pairs=12), world_stream):
+        tracker.reset()
+        for d in stream:
+            tracker.update(d)
+    assert ways["shortcut"] > 20 and ways["solved"] > 5, ways  # both ways were taken
+
+
+def test_track_set_within_a_radius_is_the_selection_of_the_whole_set():
+    tracker, checked = Tracker(TrackerConfig()), 0
+    centre, radius = np.array([5.0, -10.0]), 35.0
+    for d in synthetic_stream(3):
+        tracker.update(d)
+        whole, near = tracker.track_set(), tracker.track_set(within=(centre, radius))
+        rows = np.flatnonzero(np.hypot(*(whole.position - centre).T) <= radius)
+        for f in fields(TrackSet):
+            a, b = getattr(whole, f.name), getattr(near, f.name)
+            expected = a if f.name == "time_s" else a[rows]
+            assert np.asarray(expected).tobytes() == np.asarray(b).tobytes(), f.name  # bit for bit
+        checked += 0 < len(near) < len(whole)
+    assert checked > 5  # the radius cut some tracks off, and kept some

@@ -168,3 +168,18 @@ def test_out_of_range_actions_are_clamped_with_a_warning():
     actions = actions_for(env, 3.0)
     with pytest.warns(RuntimeWarning, match="action of rsu_0 outside its space was clamped"):
         env.step(actions)
+
+
+def test_heading_steps_are_the_unwrapped_differences():
+    """The comfort terms' yaw steps: np.diff(np.unwrap(h)) in value, with and without a
+    step across the +-pi seam (where the shortcut hands over to np.unwrap)."""
+    from coopdrive.environment.parallel import _heading_steps
+
+    rng = np.random.default_rng(0)
+    seams = 0
+    for _ in range(300):
+        h = np.cumsum(rng.normal(0.0, 0.4, 6)) + rng.uniform(-np.pi, np.pi)
+        h = (h + np.pi) % (2 * np.pi) - np.pi  # wrapped as headings are: some steps jump by ~2 pi
+        seams += bool((np.abs(np.diff(h)) >= np.pi).any())
+        np.testing.assert_array_equal(_heading_steps(h), np.diff(np.unwrap(h)))
+    assert 20 < seams < 280  # both branches ran
