@@ -60,6 +60,7 @@ class Clock:
         self.steps = self.episodes = 0
         self.users: list[int] = []
         self.parts: dict[str, float] = defaultdict(float)
+        self.stack: list[list] = []  # see timed()
 
     def summary(self) -> dict:
         n = max(self.steps, 1)
@@ -72,13 +73,22 @@ class Clock:
 
 
 def timed(clock: Clock, part: str, fn):
-    """``fn`` wrapped to add its wall time to ``clock.parts[part]``."""
+    """``fn`` wrapped to add its wall time to ``clock.parts[part]``, exclusively: while a
+    wrapped call runs inside another, the outer part's clock stands still."""
     def wrapper(*args, **kwargs):
-        t0 = time.perf_counter()
+        stack = clock.stack  # [part, time it last resumed] of the wrapped calls running now
+        now = time.perf_counter()
+        if stack:
+            clock.parts[stack[-1][0]] += now - stack[-1][1]
+        stack.append([part, now])
         try:
             return fn(*args, **kwargs)
         finally:
-            clock.parts[part] += time.perf_counter() - t0
+            now = time.perf_counter()
+            done, resumed = stack.pop()
+            clock.parts[done] += now - resumed
+            if stack:
+                stack[-1][1] = now
     return wrapper
 
 
@@ -166,10 +176,11 @@ class Env:
         env, c = self.env, self.clock
         for rs in env.roadside.values():
             rs.scan = timed(c, "rsu_sensing", rs.scan)  # detector + tracker, called from the world's frames
+            rs.confirmed = timed(c, "rsu_sensing", rs.confirmed)  # the track set, built on its first read
         env._transmit = timed(c, "v2x", env._transmit)
         env._receive = timed(c, "v2x", env._receive)
         env._sense_egos = timed(c, "ego_sensing", env._sense_egos)
-        env.world.step = timed(c, "world_and_scans", env.world.step)
+        env.world.step = timed(c, "world", env.world.step)
 
     def actions(self, obs: dict) -> dict:
         env = self.env
@@ -203,10 +214,9 @@ class Env:
 
     def summary(self) -> dict:
         c = self.clock
-        if "world_and_scans" in c.parts:  # the RSU scans run inside the world's frames
+        if c.parts:  # what the wrapped stages did not take: observations, rewards, infos, glue
             parts = dict(c.parts)
-            c.parts["world"] = parts["world_and_scans"] - parts["rsu_sensing"]
-            c.parts["outputs"] = c.step_s - parts["world_and_scans"] - parts["v2x"] - parts["ego_sensing"]
+            c.parts["outputs"] = c.step_s - sum(parts[k] for k in PARTS if k != "outputs")
             out = c.summary()
             c.parts = defaultdict(float, parts)
             return out
