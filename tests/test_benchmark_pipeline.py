@@ -1,0 +1,31 @@
+"""benchmarks/pipeline.py: its --quick run times every stage and reports what it printed."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.mark.slow
+def test_pipeline_quick_times_every_stage():
+    out = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "pipeline.py"), "--quick", "--json"],
+                         capture_output=True, text=True, timeout=900, cwd=ROOT)
+    assert out.returncode == 0, out.stderr[-2000:]
+    lines = out.stdout.strip().splitlines()
+    result = json.loads(lines[-1])
+    assert result["quick"] is True
+    c, t, e = result["collection"], result["training"], result["closed_loop"]
+    assert c["samples"] > 0 and c["samples_per_s"] == pytest.approx(c["samples"] / c["wall_s"], rel=1e-9)
+    assert t["steps_per_s"] == pytest.approx(t["samples_per_s"] / t["batch_size"], rel=1e-9)
+    assert e["env_steps"] >= e["episodes"] and e["episodes_per_s"] > 0
+    envs = [r["env"] for r in result["rl_collection"]]
+    assert envs == ["gym_env via GymWrapper", "vector_env(4).to_torchrl()"]
+    assert all(r["env_steps"] >= 40 and r["env_steps_per_s"] > 0 for r in result["rl_collection"])
+    assert (result["gpu"] is None) == ("GPU column: no CUDA device here" in lines)
+    assert any(line.startswith(f"collection: {c['samples_per_s']:.1f} samples/s") for line in lines)
