@@ -19,6 +19,7 @@ from coopdrive.sim.routes import RouteSet
 from coopdrive.sim.traffic import next_road_of
 
 WATCH_CROSSING_DEG = 30.0  # [deg] an ego heading this far off a vehicle's heading crosses its path
+_WATCH_CROSSING_RAD = float(np.deg2rad(WATCH_CROSSING_DEG))  # [rad], converted once
 
 
 class TrafficRegulation:
@@ -123,15 +124,19 @@ class TrafficRegulation:
             return
         va = world._vehicle_arrays()
         first = len(world.egos)  # road.vehicles = egos, then traffic
-        e_xy, e_head = va.xy[:first], va.heading[:first]
-        e_slow = va.speed[:first] < STANDING_MPS
-        heading = va.heading[first:]
+        e_xy = va.xy[:first]
         speed = np.maximum(va.speed[first:], 0.0)  # (T,)
-        length, width = va.size[first:, 0], va.size[first:, 1]
+        length = va.size[first:, 0]
         reach = speed ** 2 / (2 * rules.WATCH_BRAKE) + rules.WATCH_MARGIN_M + 0.5 * length + 5.0
-        crossing = np.abs(wrap_angle(e_head[None] - heading[:, None])) > np.deg2rad(WATCH_CROSSING_DEG)
         dist = np.hypot(*(e_xy[None] - va.xy[first:, None]).transpose(2, 0, 1))  # (T, E)
-        watched = (dist < reach[:, None]) & (e_slow[None] | crossing)  # (T, E): the only pairs worth a path test
+        near = dist < reach[:, None]
+        if not near.any():  # most frames: no ego within anyone's braking reach, nothing to watch
+            return
+        e_head = va.heading[:first]
+        e_slow = va.speed[:first] < STANDING_MPS
+        width = va.size[first:, 1]
+        crossing = np.abs(wrap_angle(e_head[None] - va.heading[first:, None])) > _WATCH_CROSSING_RAD
+        watched = near & (e_slow[None] | crossing)  # (T, E): the only pairs worth a path test
         rows = [k for k in np.flatnonzero(watched.any(axis=1)).tolist() if not world.traffic[k].crashed]
         if not rows:
             return

@@ -39,6 +39,7 @@ STRUCK_CLEAR_S = 5.0  # [s] a struck VRU is removed after this long
 READY_S = 1.0  # [s] a waiting VRU with less wait left than this is about to step out
 DART_LEAD_M = (2.0, 8.0)  # [m] range of distances before the kerb where a darting VRU appears
 VEHICLE_CLEARANCE_M = 0.3  # [m] a VRU does not step closer than this to a vehicle's box
+_NEAR_SLACK_M = 1e-6  # [m] slack on the broad phase of the box test: rounding never drops a candidate
 
 
 class Phase(enum.IntEnum):
@@ -234,11 +235,13 @@ class VruPopulation:
         ``vehicle_heading`` (V,) [rad] and ``vehicle_size`` (V, 2) length, width [m], when
         given, let VRUs wait instead of stepping into a vehicle's box."""
         c = self.config
+        now_xy = self._derived[0] if self._derived is not None else None  # poses at self.s, if known
         self._derived = None
         if len(self):
             speed = self.walking_speed()
             self.held = np.zeros(len(self), dtype=bool)
-            if vehicle_heading is not None and vehicle_size is not None and len(vehicle_xy):
+            if (vehicle_heading is not None and vehicle_size is not None and len(vehicle_xy)
+                    and self._near_vehicle(now_xy, speed * dt, vehicle_xy, vehicle_size)):
                 self.held = self._into_vehicle(self.s + speed * dt, vehicle_xy, vehicle_heading, vehicle_size)
                 speed = np.where(self.held, 0.0, speed)
             self.s = self.s + speed * dt
@@ -263,6 +266,23 @@ class VruPopulation:
             for kind, rate in ((ObjectClass.PEDESTRIAN, c.pedestrian_rate_hz), (ObjectClass.CYCLIST, c.cyclist_rate_hz)):
                 for _ in range(int(rng.poisson(rate * dt)) if rate > 0 else 0):
                     self._spawn(rng, new_uid, kind, initial=False)
+
+    def _near_vehicle(self, now_xy: np.ndarray | None, step: np.ndarray, xy: np.ndarray, size: np.ndarray) -> bool:
+        """Broad phase of :meth:`_into_vehicle`: could any VRU, moving ``step`` (N,) [m] along
+        its path from ``now_xy`` (N, 2) [m] (its poses at ``self.s``; None: computed here),
+        end up inside some vehicle's grown box? False means :meth:`_into_vehicle` would hold
+        no one. A pose moves at most as far as its arc length does (the resampled path's
+        chords are never longer than their arcs), and a point inside a box grown by
+        ``reach`` lies within the grown box's half-diagonal of its centre."""
+        if now_xy is None:
+            now_xy = self.pose_at(self.s)[0]
+        reach = self._per_row()["reach"]  # (N,)
+        half_l, half_w = 0.5 * size[:, 0], 0.5 * size[:, 1]  # (V,)
+        dx = now_xy[:, None, 0] - xy[None, :, 0]  # (N, V)
+        dy = now_xy[:, None, 1] - xy[None, :, 1]
+        grown_l, grown_w = half_l[None] + reach[:, None], half_w[None] + reach[:, None]
+        limit = np.sqrt(grown_l * grown_l + grown_w * grown_w) + np.abs(step)[:, None] + _NEAR_SLACK_M
+        return bool((dx * dx + dy * dy <= limit * limit).any())
 
     def _into_vehicle(self, s_next: np.ndarray, xy: np.ndarray, heading: np.ndarray, size: np.ndarray) -> np.ndarray:
         """(N,) bool: moving to ``s_next`` would take a VRU deeper into some vehicle's box
