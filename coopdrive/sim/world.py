@@ -92,6 +92,7 @@ class World:
         self.egos: list[EgoVehicle] = []
         self.traffic: list[TrafficVehicle] = []
         self.road: WorldRoad | None = None
+        self._kin = self._fixed = self._snapshot_rows = None  # caches of _vehicle_arrays and snapshot
         self.regulation = TrafficRegulation(self)  # where each vehicle must stop, every frame
 
     def _measure_occluders(self) -> tuple[list[np.ndarray], np.ndarray]:
@@ -126,6 +127,8 @@ class World:
         self._frame_count = 0
         self.regulation.reset()
         self._kin = None
+        self._fixed = None  # (road.vehicles list, its sizes, its ids): see _vehicle_arrays
+        self._snapshot_rows = None  # (vehicle ids, VRU ids, per-row ids, classes, sizes): see snapshot
         self.occluders = place_occluders(sc.occluders, self.rng_occ)
         self.occluder_geometry = self._measure_occluders()
         self.road = WorldRoad(self.layout.network, self.rng_traffic)
@@ -280,20 +283,27 @@ class World:
     def _vehicle_arrays(self) -> VehicleArrays:
         """The world-frame state of ``road.vehicles``, gathered from the vehicle objects once
         per change (cached until the vehicles move or the list changes:
-        :meth:`invalidate_kinematics`)."""
+        :meth:`invalidate_kinematics`). Sizes and ids only change with the list itself
+        (the World replaces ``road.vehicles`` whenever someone enters or leaves), so they are
+        gathered once per list and shared by its frames' arrays (nobody writes to them)."""
         vs = self.road.vehicles
         if self._kin is not None and self._kin[0] == len(vs):
             return self._kin[1]
+        if self._fixed is None or self._fixed[0] is not vs or len(self._fixed[2]) != len(vs):
+            size = np.array([(v.LENGTH, v.WIDTH, v.height) for v in vs], dtype=np.float64).reshape(-1, 3)
+            self._fixed = (vs, size, np.array([v.uid for v in vs], dtype=np.int64))
+        _, size, uid = self._fixed
         if not vs:
             z2 = np.zeros((0, 2))
-            va = VehicleArrays(z2, z2, np.zeros(0), np.zeros(0), np.zeros((0, 3)), np.zeros(0, dtype=np.int64))
+            va = VehicleArrays(z2, z2, np.zeros(0), np.zeros(0), size, uid)
         else:
-            state = np.array([(v.position[0], v.position[1], v.heading, v.speed, v.LENGTH, v.WIDTH, v.height)
-                              for v in vs], dtype=np.float64)  # highway-env frame
+            state = np.array([(v.position[0], v.position[1], v.heading, v.speed) for v in vs],
+                             dtype=np.float64)  # highway-env frame
+            heading = state[:, 2]
             xy = hw_to_world_xy(state[:, :2])
-            vel = hw_to_world_xy(state[:, 3:4] * np.stack([np.cos(state[:, 2]), np.sin(state[:, 2])], axis=-1))
-            va = VehicleArrays(xy, vel, hw_to_world_heading(state[:, 2]), state[:, 3], state[:, 4:7],
-                               np.array([v.uid for v in vs], dtype=np.int64))
+            vel = state[:, 3:4] * np.stack([np.cos(heading), np.sin(heading)], axis=-1)
+            vel[:, 1] *= -1.0  # hw_to_world_xy's flip, in place on the new array
+            va = VehicleArrays(xy, vel, hw_to_world_heading(heading), state[:, 3], size, uid)
         self._kin = (len(vs), va)
         return va
 
@@ -313,24 +323,32 @@ class World:
     # ------------------------------------------------------------------ outputs
     def snapshot(self) -> Snapshot:
         """Ground truth of every road user now: egos first, then traffic, then VRUs."""
-        vs = self.road.vehicles
-        n_v = len(vs)
         va = self._vehicle_arrays()
         p_xy, p_h, p_v, p_size = self.vrus.state()
-        size = np.concatenate([va.size, p_size])  # new arrays: a snapshot shares nothing with the world
+        rows = self._snapshot_rows
+        if rows is None or rows[0] is not va.uid or rows[1] is not self.vrus.uid:
+            # ids, classes and sizes change only when someone enters or leaves (new id
+            # arrays then): gathered once per change, copied into every snapshot
+            size = np.concatenate([va.size, p_size])
+            rows = self._snapshot_rows = (
+                va.uid, self.vrus.uid, np.concatenate([va.uid, self.vrus.uid]).astype(np.int64, copy=False),
+                np.concatenate([np.full(len(va.uid), ObjectClass.VEHICLE, dtype=np.int8), self.vrus.cls]
+                               ).astype(np.int8, copy=False),
+                size[:, 0].copy(), size[:, 1].copy(), size[:, 2].copy())
+        _, _, ids, classes, length, width, height = rows
+        # every array new (copy or concatenate): a snapshot shares nothing with the world
         return Snapshot(
             time_s=round(self.time_s, 9),
+            ids=ids.copy(),
+            classes=classes.copy(),
             # concatenate makes new arrays: astype only converts (copy=False), it never copies again
-            ids=np.concatenate([va.uid, self.vrus.uid]).astype(np.int64, copy=False),
-            classes=np.concatenate([np.full(n_v, ObjectClass.VEHICLE, dtype=np.int8), self.vrus.cls]
-                                   ).astype(np.int8, copy=False),
             position=np.concatenate([va.xy, p_xy]).astype(np.float64, copy=False),
             heading=np.concatenate([va.heading, p_h]).astype(np.float64, copy=False),
             velocity=np.concatenate([va.velocity, p_v[:, None] * np.stack([np.cos(p_h), np.sin(p_h)], -1)]
                                     ).astype(np.float64, copy=False),
-            length=size[:, 0].copy(),
-            width=size[:, 1].copy(),
-            height=size[:, 2].copy(),
+            length=length.copy(),
+            width=width.copy(),
+            height=height.copy(),
             ego_rows=tuple(range(len(self.egos))),
         )
 
