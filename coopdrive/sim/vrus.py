@@ -39,7 +39,7 @@ STRUCK_CLEAR_S = 5.0  # [s] a struck VRU is removed after this long
 READY_S = 1.0  # [s] a waiting VRU with less wait left than this is about to step out
 DART_LEAD_M = (2.0, 8.0)  # [m] range of distances before the kerb where a darting VRU appears
 VEHICLE_CLEARANCE_M = 0.3  # [m] a VRU does not step closer than this to a vehicle's box
-_NEAR_SLACK_M = 1e-6  # [m] slack on the broad phase of the box test: rounding never drops a candidate
+_NEAR_SLACK_M = 1e-6  # [m^2] slack on the broad phase of the box test: rounding never drops a candidate
 
 
 class Phase(enum.IntEnum):
@@ -276,13 +276,13 @@ class VruPopulation:
         ``reach`` lies within the grown box's half-diagonal of its centre."""
         if now_xy is None:
             now_xy = self.pose_at(self.s)[0]
-        reach = self._per_row()["reach"]  # (N,)
-        half_l, half_w = 0.5 * size[:, 0], 0.5 * size[:, 1]  # (V,)
+        # the largest reach and step of anyone: a looser bound, but per vehicle, not per pair
+        reach = float(self._per_row()["reach"].max()) + float(np.abs(step).max())
+        grown_l, grown_w = 0.5 * size[:, 0] + reach, 0.5 * size[:, 1] + reach  # (V,)
+        limit = grown_l * grown_l + grown_w * grown_w  # (V,) squared half-diagonals
         dx = now_xy[:, None, 0] - xy[None, :, 0]  # (N, V)
         dy = now_xy[:, None, 1] - xy[None, :, 1]
-        grown_l, grown_w = half_l[None] + reach[:, None], half_w[None] + reach[:, None]
-        limit = np.sqrt(grown_l * grown_l + grown_w * grown_w) + np.abs(step)[:, None] + _NEAR_SLACK_M
-        return bool((dx * dx + dy * dy <= limit * limit).any())
+        return bool((dx * dx + dy * dy <= limit + _NEAR_SLACK_M).any())
 
     def _into_vehicle(self, s_next: np.ndarray, xy: np.ndarray, heading: np.ndarray, size: np.ndarray) -> np.ndarray:
         """(N,) bool: moving to ``s_next`` would take a VRU deeper into some vehicle's box

@@ -102,3 +102,24 @@ def test_a_walker_held_up_by_a_vehicle_reports_standing_and_walks_on_once_it_has
     for _ in range(5):  # the car has gone
         pop.step(0.1, rng, lambda: 1, centers, np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), np.zeros((0, 2)))
     assert not pop.held[0] and pop.current_speed()[0] == 1.4 and pop.s[0] > s_held[0] + 0.5
+
+
+def test_box_broad_phase_never_drops_a_walker_the_box_test_would_hold():
+    # VRUs of a busy crowd against cars scattered around them: wherever the exact box test
+    # holds someone, the broad phase must have said "near" (and it also says "far" often)
+    pop, _ = _run(BUSY, seed=3, frames=30)
+    rng = np.random.default_rng(11)
+    xy, _ = pop.positions()
+    speed = pop.walking_speed()
+    held = far = 0
+    for _ in range(300):
+        cars = xy[rng.integers(len(xy), size=3)] + rng.normal(0.0, 12.0, size=(3, 2))
+        heading = rng.uniform(-np.pi, np.pi, 3)
+        size = np.column_stack([rng.uniform(3.5, 12.0, 3), rng.uniform(1.6, 2.6, 3)])
+        step = speed * rng.uniform(0.1, 2.0)
+        into = pop._into_vehicle(pop.s + step, cars, heading, size)
+        near = pop._near_vehicle(None, step, cars, size)
+        assert near or not into.any()
+        held += bool(into.any())
+        far += not near
+    assert held > 10 and far > 10  # both sides of the test were exercised
