@@ -38,11 +38,15 @@ def _upper(n: int) -> np.ndarray:
 
 
 def frame_contacts(xy: np.ndarray, heading: np.ndarray, size: np.ndarray,
-                   occluders: tuple[list[np.ndarray], np.ndarray], vrus) -> Contacts:
+                   occluders: tuple[list[np.ndarray], np.ndarray], vrus,
+                   settled: np.ndarray | None = None) -> Contacts:
     """All contacts of vehicles at world positions ``xy`` (V, 2) [m], headings (V,) [rad]
     and (length, width) ``size`` (V, 2) [m] with each other, with the occluders
     (polygons and their (O, 4) bounds x_min, y_min, x_max, y_max [m]) and with VRUs
-    (``VruPopulation.state()`` or None).
+    (``VruPopulation.state()`` or None). ``settled`` (V,) bool, optional: vehicles whom
+    one more vehicle contact changes nothing (wrecks already stopped); a pair of two of
+    them is not tested, nor reported (a wreck pair stays in contact for seconds and would
+    cost the exact test every frame).
 
     Bounding circles first: over every (vehicle, vehicle or VRU) pair at once, and
     against the occluders' bounds; only the few candidates get the exact
@@ -61,6 +65,8 @@ def frame_contacts(xy: np.ndarray, heading: np.ndarray, size: np.ndarray,
     reach = radius[:, None] + o_r[None, :] + BROAD_SLACK_M
     near = dx * dx + dy * dy <= reach * reach
     near[:, :n] &= _upper(n)  # vehicle pairs once, i < j
+    if settled is not None:
+        near[:, :n] &= ~(settled[:, None] & settled[None, :])
     ii, jj = np.nonzero(near)
     polygons, bounds = occluders
     at_occluder = np.zeros((n, 0), dtype=bool)

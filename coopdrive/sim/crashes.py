@@ -21,8 +21,12 @@ def resolve_contacts(world, before: list[np.ndarray]) -> None:
     if not vs:
         return
     va = world._vehicle_arrays()
+    # a background vehicle that has crashed already stands still: crash() with another
+    # vehicle changes nothing for it, so two such wrecks need not be tested against each other
+    wrecks = [v.crashed and not isinstance(v, EgoVehicle) for v in vs]
     contacts = frame_contacts(va.xy, va.heading, va.size[:, :2], world.occluder_geometry,
-                              world.vrus.state() if len(world.vrus) else None)
+                              world.vrus.state() if len(world.vrus) else None,
+                              settled=np.array(wrecks) if sum(wrecks) > 1 else None)
     for i, j in contacts.vehicle_pairs:
         crash(world, vs[i], "vehicle")
         crash(world, vs[j], "vehicle")
