@@ -10,6 +10,8 @@ as a hint for scripted drivers, their policy decides.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from coopdrive.conventions import STANDING_MPS, STOP_JAM_M
@@ -50,12 +52,10 @@ class TrafficRegulation:
             priority=np.array([v.lane.priority for v in vs]), road_key=[v.lane_index[:2] for v in vs],
             next_key=[next_road_of(v, v.lane_index) for v in vs], uid=va.uid, previous=self.yields,
         )
-        for v, s, h in zip(vs, stop, hard):
-            front = v.route_progress + v.LENGTH / 2
-            if np.isfinite(s) and not h:
-                s = self._before_crosswalk(v, float(s), front)
-            v.yield_stop_s = float(s)
-            v.stop_hard = bool(h)
+        for v, s, h in zip(vs, stop.tolist(), hard.tolist()):  # Python floats and bools
+            if math.isfinite(s) and not h:
+                s = float(self._before_crosswalk(v, s, v.route_progress + v.LENGTH / 2))
+            v.yield_stop_s, v.stop_hard = s, h
 
     def _before_crosswalk(self, v, stop_s: float, front: float) -> float:
         """A right-of-way stop point (front bumper, route arc length [m]) moved back to

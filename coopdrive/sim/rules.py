@@ -27,6 +27,8 @@ it; for someone about to step out it stops only if it can do so comfortably.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from coopdrive.conventions import STANDING_MPS
@@ -50,6 +52,8 @@ BLOCK_SAMPLES_M = np.arange(0.0, STOP_SEARCH_M, 0.5)  # [m] finer: where a vehic
 # [m] bumper-to-box clearance kept to a standing vehicle in the way (at 0.5 m, a car that
 # crept up to an ego standing in the junction was clipped by it when it moved off on its turn)
 BLOCK_MARGIN_M = 1.5
+# [m] the first round of the stop-point box tests: this far past the first sample that may touch
+FIRST_ROUND_M = 4.5
 PAST_STOP_M = 1.0  # [m] a front bumper this far past its stop point is in the conflict: it clears it
 
 
@@ -77,6 +81,36 @@ def predict_boxes(routes, progress: np.ndarray, speed: np.ndarray) -> tuple[np.n
     return rs.pose_at(s_all)
 
 
+_PAIRS: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # n -> the (i, j) index pairs i < j, row-major
+
+
+def _upper_pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(i, j) of every pair i < j of n vehicles, in row-major order (np.triu_indices, cached)."""
+    if n not in _PAIRS:
+        _PAIRS[n] = np.triu_indices(n, 1)
+    return _PAIRS[n]
+
+
+def _unrelated_near_pairs(pos: np.ndarray, length: np.ndarray, width: np.ndarray, road_key: list,
+                          next_key: list) -> tuple[np.ndarray, np.ndarray]:
+    """(i, j), i < j in row-major order, of the pairs worth a conflict test: vehicles on
+    unrelated roads whose predicted paths ``pos`` (N, T, 2) [m] come within box reach.
+    Same road, or one road leading into the other (the next road of a route, or any road
+    starting where the other ends): that is a leader and a follower, which IDM keeps apart."""
+    ids: dict = {}  # a road or node name -> a small integer, for array comparisons
+    codes = np.array([(ids.setdefault(r, len(ids)), -1 if nx is None else ids.setdefault(nx, len(ids)),
+                       ids.setdefault(r[0], len(ids)), ids.setdefault(r[1], len(ids)))
+                      for r, nx in zip(road_key, next_key)]).T  # (4, N): road, next road, from node, to node
+    pi_, pj_ = _upper_pairs(len(road_key))
+    lo, hi = pos.min(axis=1), pos.max(axis=1)  # (N, 2) bounds of each predicted path
+    reach = (0.5 * LENGTH_FACTOR * (length[pi_] + length[pj_]) + 0.5 * (width[pi_] + width[pj_]))[:, None]
+    ci, cj = codes[:, pi_], codes[:, pj_]  # (4, P)
+    far = (lo[pi_] - hi[pj_] > reach) | (lo[pj_] - hi[pi_] > reach)  # (P, 2)
+    keep = ~((ci[0] == cj[0]) | (ci[0] == cj[1]) | (ci[1] == cj[0]) | (ci[2] == cj[3]) | (ci[3] == cj[2])
+             | far[:, 0] | far[:, 1])
+    return pi_[keep], pj_[keep]
+
+
 def right_of_way(routes, progress: np.ndarray, speed: np.ndarray, position: np.ndarray, heading: np.ndarray,
                  length: np.ndarray, width: np.ndarray, priority: np.ndarray, road_key: list,
                  next_key: list, uid: np.ndarray, previous: frozenset = frozenset()
@@ -92,78 +126,68 @@ def right_of_way(routes, progress: np.ndarray, speed: np.ndarray, position: np.n
     not take turns braking for each other.
     """
     n = len(routes)
-    stop = np.full(n, np.inf)
-    hard = np.zeros(n, dtype=bool)
-    decisions: set[tuple[int, int]] = set()
     if n < 2:
-        return stop, hard, frozenset()
-    t = len(TIMES)
+        return np.full(n, np.inf), np.zeros(n, dtype=bool), frozenset()
     routes = routes if isinstance(routes, RouteSet) else RouteSet(routes)  # every route query below is one call for all vehicles
     pos, head = predict_boxes(routes, progress, speed)
     pos[:, 0], head[:, 0] = position, heading  # t = 0 is where they are now
-    v_pred = np.maximum(speed, CREEP_MPS)
-    # pairs worth testing: vehicles on unrelated roads (i < j). Same road, or one road
-    # leading into the other (the next road of a route, or any road starting where the
-    # other ends): that is a leader and a follower, which IDM keeps apart
-    names: dict = {}
+    pi_, pj_ = _unrelated_near_pairs(pos, length, width, road_key, next_key)
+    conflicts = _first_meetings(pos, head, length, width, pi_, pj_) if len(pi_) else None
+    if conflicts is None:
+        return np.full(n, np.inf), np.zeros(n, dtype=bool), frozenset()
+    ci, cj, first_i, first_j, big = conflicts
+    # both directions of every pair at once: a = the one that might yield, b = the other
+    a = np.concatenate([ci, cj])
+    b = np.concatenate([cj, ci])
+    s_stop, blocks, s_block = _stop_points(routes, progress, speed, position, heading, length, width, big,
+                                           np.concatenate([first_i, first_j]), a, b)  # (2P,) each
+    gap = s_stop - (progress[a] + length[a] / 2)
+    # a stop point behind the bumper cannot be kept without parking in the conflict
+    can_stop = ((gap > -PAST_STOP_M) & (speed[a] ** 2 <= 2 * MAX_YIELD_DECEL * np.maximum(gap, 0.0) + 1e-9)).tolist()
+    return _decide(ci.tolist(), cj.tolist(), a.tolist(), b.tolist(), blocks.tolist(), can_stop, s_stop.tolist(),
+                   s_block.tolist(), n, priority.tolist(), uid.tolist(), position, heading, previous)
 
-    def code(x) -> int:  # a road or node name -> a small integer, for array comparisons
-        return names.setdefault(x, len(names))
 
-    a_from = np.array([code(r[0]) for r in road_key])
-    a_to = np.array([code(r[1]) for r in road_key])
-    road = np.array([code(r) for r in road_key])
-    nxt = np.array([code(r) if r is not None else -1 for r in next_key])
-    related = ((road[:, None] == road[None, :]) | (road[:, None] == nxt[None, :]) | (nxt[:, None] == road[None, :])
-               | (a_from[:, None] == a_to[None, :]) | (a_to[:, None] == a_from[None, :]))
-    reach = 0.5 * LENGTH_FACTOR * (length[:, None] + length[None, :]) + 0.5 * (width[:, None] + width[None, :])
-    lo, hi = pos.min(axis=1), pos.max(axis=1)  # (N, 2) bounds of each predicted path
-    apart = ((lo[:, None, :] - hi[None, :, :]) > reach[:, :, None]).any(-1) | (
-        (lo[None, :, :] - hi[:, None, :]) > reach[:, :, None]).any(-1)
-    pi_, pj_ = np.nonzero(np.triu(~related & ~apart, 1))
-    if not len(pi_):
-        return stop, hard, frozenset()
+def _first_meetings(pos, head, length, width, pi_, pj_):
+    """The candidate pairs (i, j) that conflict: their enlarged boxes meet at instants less
+    than ``TIME_GAP_S`` apart. Returns (i, j, i's first step meeting j's path, j's first
+    step meeting i's path), each (C,) in the order of the candidates, and the enlarged
+    boxes (N, T, 4, 2) of the predicted paths ``pos`` (N, T, 2) [m], ``head`` (N, T)
+    [rad]; None when no pair conflicts."""
+    n, t = head.shape
     # boxes whose bounding circles meet, at instants close enough in time: only those
     # get the exact box test (circles apart = boxes apart, so this changes no result)
     radius = _big_box_radius(length, width)
     meet = (radius[pi_] + radius[pj_])[:, None, None]
-    gap = pos[pi_][:, :, None, :] - pos[pj_][:, None, :, :]  # (P, T, T, 2)
-    cand = (gap[..., 0] ** 2 + gap[..., 1] ** 2 <= meet * meet) & _DT_OK[None]
-    if not cand.any():
-        return stop, hard, frozenset()
+    px, py = pos[..., 0], pos[..., 1]
+    dx = px[pi_][:, :, None] - px[pj_][:, None, :]  # (P, T, T)
+    dy = py[pi_][:, :, None] - py[pj_][:, None, :]
+    pk, ti, tj = np.nonzero((dx * dx + dy * dy <= meet * meet) & _DT_OK)
+    if not len(pk):
+        return None
     big = box_corners(pos.reshape(-1, 2), head.reshape(-1), np.repeat(length * LENGTH_FACTOR, t),
                       np.repeat(width * WIDTH_FACTOR, t)).reshape(n, t, 4, 2)
-    pk, ti, tj = np.nonzero(cand)
-    ii, jj = pi_[pk], pj_[pk]
-    hit = paired_boxes_overlap(big[ii, ti], big[jj, tj])
-    ii, jj, ti, tj = ii[hit], jj[hit], ti[hit], tj[hit]
-    first = np.full((n, n), t, dtype=np.int64)  # first[i, j]: i's first step meeting j's path
-    np.minimum.at(first, (ii, jj), ti)
-    np.minimum.at(first, (jj, ii), tj)
-    now = box_corners(position, heading, length, width)  # (N, 4, 2) boxes as they stand
-    stopped = speed < STANDING_MPS
-    pi_, pj_ = np.nonzero(np.triu(first < t, 1))  # conflicting pairs
-    if not len(pi_):
-        return stop, hard, frozenset()
-    # both directions of every pair at once: a = the one that might yield, b = the other
-    a = np.concatenate([pi_, pj_])
-    b = np.concatenate([pj_, pi_])
-    s_stop = _stop_points(routes, progress, v_pred, length, width, big, first, a, b)  # (2P,)
-    gap = s_stop - (progress[a] + length[a] / 2)
-    # a stop point behind the bumper cannot be kept without parking in the conflict
-    can_stop = (gap > -PAST_STOP_M) & (speed[a] ** 2 <= 2 * MAX_YIELD_DECEL * np.maximum(gap, 0.0) + 1e-9)  # (2P,)
-    # does b stand in a's way: b stopped and a's predicted path meets b's box as it stands
-    blocks = stopped[b]  # (a new array) only these directions need the box test
-    if blocks.any():
-        q = np.flatnonzero(blocks)
-        blocks[q] = paired_boxes_overlap(big[a[q]].reshape(-1, 4, 2),
-                                         np.repeat(now[b[q]], t, axis=0)).reshape(-1, t).any(1)
-    s_block = np.full(len(a), np.inf)
-    if blocks.any():
-        s_block[blocks] = _block_points(routes, progress, length, width, now, a[blocks], b[blocks])
-    n_pairs = len(pi_)
+    hit = paired_boxes_overlap(big[pi_[pk], ti], big[pj_[pk], tj])
+    pk, ti, tj = pk[hit], ti[hit], tj[hit]
+    if not len(pk):
+        return None
+    # np.nonzero runs row-major: a pair's hits are contiguous, in increasing ti
+    start = np.flatnonzero(np.concatenate([[True], pk[1:] != pk[:-1]]))
+    pair = pk[start]
+    return pi_[pair], pj_[pair], ti[start], np.minimum.reduceat(tj, start), big
+
+
+def _decide(ci, cj, a, b, blocks, can_stop, s_stop, s_block, n, priority, uid, position, heading, previous):
+    """Who yields in each conflicting pair (``ci[k]``, ``cj[k]``): the stop points, hard
+    flags and decisions that :func:`right_of_way` returns. Directions k (i yields to j)
+    and k + C (j yields to i) index ``a``, ``b``, ``blocks``, ``can_stop``, ``s_stop``
+    and ``s_block`` (Python lists, as ``priority`` and ``uid``)."""
+    stop = [np.inf] * n
+    hard = [False] * n
+    decisions: set[tuple[int, int]] = set()
+    n_pairs = len(ci)
     for k in range(n_pairs):
-        i, j = int(pi_[k]), int(pj_[k])
+        i, j = ci[k], cj[k]
         fwd, back = k, k + n_pairs  # direction i-yields-to-j, and j-yields-to-i
         if blocks[back] != blocks[fwd]:  # never drive into someone standing in the way
             d = back if blocks[back] else fwd  # blocks[back]: i stands in j's way, so j yields
@@ -179,16 +203,16 @@ def right_of_way(routes, progress: np.ndarray, speed: np.ndarray, position: np.n
             other_d = back if d == fwd else fwd
             if not can_stop[d] and can_stop[other_d]:
                 d = other_d  # committed: the other one waits
-        yielder, other = int(a[d]), int(b[d])
-        if blocks[d] and np.isfinite(s_block[d]):
+        yielder, other = a[d], b[d]
+        if blocks[d] and math.isfinite(s_block[d]):
             # the standing one is not going to move out of the way: stop just before it,
             # whatever the braking (the comfortable point may already lie behind)
-            stop[yielder] = min(stop[yielder], float(s_block[d]))
+            stop[yielder] = min(stop[yielder], s_block[d])
             hard[yielder] = True
         else:
-            stop[yielder] = min(stop[yielder], float(s_stop[d]))
-        decisions.add((int(uid[yielder]), int(uid[other])))
-    return stop, hard, frozenset(decisions)
+            stop[yielder] = min(stop[yielder], s_stop[d])
+        decisions.add((uid[yielder], uid[other]))
+    return np.array(stop), np.array(hard), frozenset(decisions)
 
 
 WATCH_BRAKE = 7.0  # [m/s^2] the braking the per-frame watch plans with (traffic.BRAKE_MAX is 9)
@@ -247,49 +271,104 @@ def distances_to_standing(routes: RouteSet, progress: np.ndarray, speed: np.ndar
     return np.where(hit.any(axis=1), ds[first], np.inf)
 
 
-def _block_points(routes: RouteSet, progress, length, width, now, a, b) -> np.ndarray:
-    """Front-bumper stop points (route arc length [m]) of vehicles ``a[k]`` just before the
-    box of ``b[k]`` as it stands: the last place along a's route (every 0.5 m) where its
-    own box, lengthened by ``BLOCK_MARGIN_M``, stays clear of it (inf if none meets it
-    within ``STOP_SEARCH_M``)."""
-    m = len(BLOCK_SAMPLES_M)
-    pts, hd = routes.pose_at(progress[a][:, None] + BLOCK_SAMPLES_M, which=a)  # (K, M, 2)
-    own = box_corners(pts.reshape(-1, 2), hd.reshape(-1), np.repeat(length[a] + 2 * BLOCK_MARGIN_M, m),
-                      np.repeat(width[a], m)).reshape(len(a), m, 4, 2)
-    hit = paired_boxes_overlap(*np.broadcast_arrays(own, now[b][:, None]))  # (K, M)
-    # the sample before the first touching one is clear; its front bumper is the stop
-    first = np.maximum(np.argmax(hit, axis=1) - 1, 0)
-    return np.where(hit.any(axis=1), progress[a] + BLOCK_SAMPLES_M[first] + length[a] / 2, np.inf)
+_NO_INDEX = np.zeros(0, dtype=np.int64)
 
 
-def _stop_points(routes: RouteSet, progress, v_pred, length, width, big, first, a, b) -> np.ndarray:
-    """Where each vehicle ``a[k]`` would stop for ``b[k]`` (route arc length [m]): before
-    the first place along its route where its box meets the other's predicted path (at
-    any time: a place, stable from one check to the next); the timed first meeting if
-    that place lies beyond ``STOP_SEARCH_M``."""
-    t = big.shape[1]
-    m = len(STOP_SAMPLES_M)
-    who = np.unique(a)
-    own = np.zeros((len(routes), m, 4, 2))
-    # each candidate yielder's route ahead, sampled every 1.5 m
-    pts, hd = routes.pose_at(progress[who][:, None] + STOP_SAMPLES_M, which=who)  # (W, M, 2)
-    own[who] = box_corners(pts.reshape(-1, 2), hd.reshape(-1), np.repeat(length[who] * LENGTH_FACTOR, m),
-                           np.repeat(width[who] * WIDTH_FACTOR, m)).reshape(len(who), m, 4, 2)
-    own_c = 0.5 * (own[:, :, 0] + own[:, :, 2])  # (N, M, 2) sample box centres
+def _first_few(near: np.ndarray, spacing_m: float) -> np.ndarray:
+    """(G, S) bool: the samples (spacing ``spacing_m`` [m]) at most ``FIRST_ROUND_M``
+    past the first one of each row of ``near`` (G, S) bool, those the first round tests."""
+    first = np.argmax(near, axis=1)  # (G,) 0 where none: that row has nothing to test
+    return np.arange(near.shape[1]) <= (first + int(FIRST_ROUND_M / spacing_m))[:, None]
+
+
+def _stop_points(routes: RouteSet, progress, speed, position, heading, length, width, big, first, a, b):
+    """Where each vehicle ``a[k]`` would stop for ``b[k]`` (route arc length [m] of its
+    front bumper), with ``first[k]`` a's first step meeting b's predicted path and ``big``
+    (N, T, 4, 2) the enlarged predicted boxes. Returns, each (K,):
+
+    - the comfortable stop point: before the first place along a's route where its box
+      meets b's predicted path (at any time: a place, stable from one check to the next);
+      the timed first meeting if that place lies beyond ``STOP_SEARCH_M``;
+    - whether b stands in a's way: b is stopped and a's predicted path meets b's box as
+      it stands;
+    - the stop point short of that box: the last place along a's route (every 0.5 m)
+      where its own box, lengthened by ``BLOCK_MARGIN_M``, stays clear of it (inf if none
+      meets it within ``STOP_SEARCH_M``, or b is not stopped).
+
+    Only boxes whose bounding circles meet get the exact box test, and since only the
+    first touching sample along a's route matters, in two rounds: first the samples up
+    to ``FIRST_ROUND_M`` past the first candidate, then the rest for the directions that
+    found no touch there (the same boxes, tested the same way: the same result). a's
+    route ahead is posed once, every 0.5 m (the 1.5 m samples are every third)."""
+    m, mb = len(STOP_SAMPLES_M), len(BLOCK_SAMPLES_M)
+    # directions whose other one is stopped: a's predicted boxes, and its lengthened
+    # boxes along its route, against b's box as it stands
+    q = np.flatnonzero(speed[b] < STANDING_MPS)
+    aq, bq = a[q], b[q]
+    # a's route ahead every 1.5 m, and where b is stopped every 0.5 m, in one call
+    s_ahead = np.concatenate([(progress[a][:, None] + STOP_SAMPLES_M).ravel(),
+                              (progress[aq][:, None] + BLOCK_SAMPLES_M).ravel()])
+    pts, hd = routes.pose_at(s_ahead, which=np.concatenate([np.repeat(a, m), np.repeat(aq, mb)]))
+    own = box_corners(pts[:len(a) * m], hd[:len(a) * m], np.repeat(length[a] * LENGTH_FACTOR, m),
+                      np.repeat(width[a] * WIDTH_FACTOR, m)).reshape(len(a), m, 4, 2)
+    pts, hd = pts[len(a) * m:].reshape(len(q), mb, 2), hd[len(a) * m:].reshape(len(q), mb)  # (Q, MB)
+    own_c = 0.5 * (own[:, :, 0] + own[:, :, 2])  # (K, M, 2) sample box centres
     big_c = 0.5 * (big[:, :, 0] + big[:, :, 2])  # (N, T, 2)
     radius = _big_box_radius(length, width)
-    meet = (radius[a] + radius[b])[:, None, None]  # (2P, 1, 1) [m]
-    gap = own_c[a][:, :, None] - big_c[b][:, None]  # (2P, M, T, 2)
-    # only boxes whose bounding circles meet can touch
-    kk, mm, tt = np.nonzero(gap[..., 0] ** 2 + gap[..., 1] ** 2 <= meet * meet)
-    meet = np.zeros((len(a), m), dtype=bool)
-    if len(kk):
-        hit = paired_boxes_overlap(own[a[kk], mm], big[b[kk], tt])
-        meet[kk[hit], mm[hit]] = True  # (2P, M)
-    has = meet.any(axis=1)
-    s_meet = np.where(has, progress[a] + STOP_SAMPLES_M[np.argmax(meet, axis=1)],
-                      progress[a] + v_pred[a] * TIMES[np.minimum(first[a, b], t - 1)])
-    return s_meet - YIELD_MARGIN_M
+    reach = (radius[a] + radius[b])[:, None, None]  # (K, 1, 1) [m]
+    gap = own_c[:, :, None] - big_c[b][:, None]  # (K, M, T, 2)
+    near = gap[..., 0] ** 2 + gap[..., 1] ** 2 <= reach * reach  # (K, M, T) a's sample boxes and b's path
+    soon = _first_few(near.any(axis=2), STOP_SAMPLES_M[1])[:, :, None]
+    kk, mm, tt = np.nonzero(near & soon)  # the first round: (direction, sample, step)
+    meet = np.zeros((len(a), m), dtype=bool)  # a's sample box meets b's path
+    blocks_q = np.zeros(len(q), dtype=bool)
+    touch = np.zeros((len(q), mb), dtype=bool)  # a's lengthened box meets b's
+    qb = tb = qc = mc = _NO_INDEX
+    if len(q):
+        now = box_corners(position[bq], heading[bq], length[bq], width[bq])  # (Q, 4, 2)
+        now_c = 0.5 * (now[:, 0] + now[:, 2])  # (Q, 2)
+        now_r = 0.5 * np.hypot(length[bq], width[bq])  # (Q,) [m]
+        gap = big_c[aq] - now_c[:, None]  # (Q, T, 2)
+        reach = (radius[aq] + now_r)[:, None]
+        qb, tb = np.nonzero(gap[..., 0] ** 2 + gap[..., 1] ** 2 <= reach * reach)  # (q, step)
+        clear_l, clear_w = length[aq] + 2 * BLOCK_MARGIN_M, width[aq]  # (Q,) [m]
+        gap = pts - now_c[:, None]  # (Q, MB, 2)
+        reach = (0.5 * np.hypot(clear_l, clear_w) + now_r + CIRCLE_SLACK_M)[:, None]
+        near_q = gap[..., 0] ** 2 + gap[..., 1] ** 2 <= reach * reach  # (Q, MB)
+        soon_q = _first_few(near_q, BLOCK_SAMPLES_M[1])
+        qc, mc = np.nonzero(near_q & soon_q)  # the first round: (q, sample)
+    for last_round in (False, True):
+        side_a, side_b = [own[kk, mm]], [big[b[kk], tt]]
+        if len(qb):
+            side_a.append(big[aq[qb], tb])
+            side_b.append(now[qb])
+        if len(qc):
+            side_a.append(box_corners(pts[qc, mc], hd[qc, mc], clear_l[qc], clear_w[qc]))
+            side_b.append(now[qc])
+        hit = paired_boxes_overlap(np.concatenate(side_a), np.concatenate(side_b))
+        h1, h2 = len(kk), len(kk) + len(qb)
+        meet[kk[hit[:h1]], mm[hit[:h1]]] = True
+        blocks_q[qb[hit[h1:h2]]] = True
+        touch[qc[hit[h2:]], mc[hit[h2:]]] = True
+        if last_round:
+            break
+        # the second round: the rest, for the directions without a touch in the first
+        kk, mm, tt = np.nonzero(near & ~soon & ~meet.any(axis=1)[:, None, None])
+        qb = tb = _NO_INDEX
+        if len(q):
+            qc, mc = np.nonzero(near_q & ~soon_q & (blocks_q & ~touch.any(axis=1))[:, None])
+        if not (len(kk) or len(qc)):
+            break
+    s_meet = np.where(meet.any(axis=1), progress[a] + STOP_SAMPLES_M[np.argmax(meet, axis=1)],
+                      progress[a] + np.maximum(speed[a], CREEP_MPS) * TIMES[first])
+    blocks = np.zeros(len(a), dtype=bool)
+    blocks[q] = blocks_q
+    # the sample before the first touching one is clear; its front bumper is the stop
+    before = np.maximum(np.argmax(touch, axis=1) - 1, 0)
+    s_block = np.full(len(a), np.inf)
+    s_block[q] = np.where(blocks_q & touch.any(axis=1), progress[aq] + BLOCK_SAMPLES_M[before] + length[aq] / 2,
+                          np.inf)
+    return s_meet - YIELD_MARGIN_M, blocks, s_block
 
 
 def crosswalk_gaps(front_s: np.ndarray, speed: np.ndarray, intervals: np.ndarray,
