@@ -293,13 +293,14 @@ def _stop_points(routes: RouteSet, progress, speed, position, heading, length, w
       it stands;
     - the stop point short of that box: the last place along a's route (every 0.5 m)
       where its own box, lengthened by ``BLOCK_MARGIN_M``, stays clear of it (inf if none
-      meets it within ``STOP_SEARCH_M``, or b is not stopped).
+      meets it within ``STOP_SEARCH_M``, or b does not stand in a's way).
 
     Only boxes whose bounding circles meet get the exact box test, and since only the
     first touching sample along a's route matters, in two rounds: first the samples up
     to ``FIRST_ROUND_M`` past the first candidate, then the rest for the directions that
-    found no touch there (the same boxes, tested the same way: the same result). a's
-    route ahead is posed once, every 0.5 m (the 1.5 m samples are every third)."""
+    found no touch there (the same boxes, tested the same way: the same result). Each
+    round's box tests are one :func:`paired_boxes_overlap` call, and a's route ahead is
+    posed in one call: at a few hundred boxes a call's fixed cost outweighs theirs."""
     m, mb = len(STOP_SAMPLES_M), len(BLOCK_SAMPLES_M)
     # directions whose other one is stopped: a's predicted boxes, and its lengthened
     # boxes along its route, against b's box as it stands
