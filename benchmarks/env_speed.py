@@ -56,6 +56,9 @@ class Clock:
     """Seconds, steps and road-user counts of one side; ``parts`` by name."""
 
     def __init__(self):
+        self.clear()
+
+    def clear(self) -> None:
         self.step_s = self.reset_s = 0.0
         self.steps = self.episodes = 0
         self.users: list[int] = []
@@ -260,9 +263,17 @@ def vector_throughput(num_envs: int, workers: int, steps: int, seed: int) -> dic
             "steps_per_s": num_envs * steps / step_s, "reset_s": reset_s}
 
 
+WARM_UP_SEED, WARM_UP_STEPS = 10_000, 3  # an untimed episode first: lazy imports, the ASN.1 compile
+
+
 def run_interleaved(sides: dict, episodes: int, steps: int, desc: str) -> dict:
-    """Episode ``seed`` of every side, then seed + 1, ...: load hits all sides alike."""
-    with tqdm(total=len(sides) * episodes * steps, desc=desc, unit="step", file=sys.stderr) as bar:
+    """Episode ``seed`` of every side, then seed + 1, ...: load hits all sides alike.
+    Each side first runs a short untimed episode, so one-time costs (imports, the ASN.1
+    modules' compile on the first message, caches) stay out of the per-step figures."""
+    with tqdm(total=len(sides) * (episodes * steps + WARM_UP_STEPS), desc=desc, unit="step", file=sys.stderr) as bar:
+        for side in sides.values():
+            side.episode(WARM_UP_SEED, WARM_UP_STEPS, bar)
+            side.clock.clear()
         for seed in range(episodes):
             for side in sides.values():
                 side.episode(seed, steps, bar)
