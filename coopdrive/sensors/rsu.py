@@ -34,10 +34,50 @@ from coopdrive.sim.truth import ObjectClass, Occluder, Snapshot
 # weights [-] and typical (length, width, height) [m] (clutter most often looks like a car).
 DETECTED_CLASSES = np.array([ObjectClass.VEHICLE, ObjectClass.PEDESTRIAN, ObjectClass.CYCLIST], dtype=np.int8)
 FALSE_ALARM_CLASS_WEIGHTS = np.array([0.6, 0.3, 0.1])
+_FALSE_ALARM_CDF = FALSE_ALARM_CLASS_WEIGHTS.cumsum()
+_FALSE_ALARM_CDF /= _FALSE_ALARM_CDF[-1]  # as Generator.choice normalises it
 TYPICAL_SIZE_M = np.array([[4.5, 1.9, 1.6], [0.6, 0.6, 1.7], [1.8, 0.6, 1.7]])
 FALSE_ALARM_SPEED_SIGMA_MPS = 1.0  # clutter is mostly static; its velocity noise [m/s]
 MIN_SIZE_M = 0.1  # no reported box dimension is smaller than this [m]
 MIN_SCORE = 0.01  # scores are clipped to [MIN_SCORE, 1] [-]
+
+# One scan's per-row draws lie in one buffer of _DRAWS_PER_ROW * N doubles, in stream
+# order: u_detect (N) | noise_pos (N, 2), noise_head (N) | u_flip (N) | noise_vel (N, 2),
+# noise_size (N, 3), noise_score (N) | u_confuse (N). _draw_index(N) says where each of a
+# row's draws lies; its rows (named below) are the draws the noise model applies.
+_DRAWS_PER_ROW = 12
+# The rows are ordered so that the noise grown with range (size, position, heading) and
+# the noise added to the truth (position, heading, velocity, score) are each one slice,
+# laid out like the truth's rows (_T_*) they apply to.
+_D_SIZE, _D_POS, _D_HEADING, _D_VEL, _D_SCORE, _D_FLIP = 0, 3, 5, 6, 8, 9  # (_D_POS: along, across)
+# (block start in units of N, stride in the block, offset in the stride) of each row's draw
+_DRAW_PLACES = ((7, 3, 0), (7, 3, 1), (7, 3, 2),  # noise_size: length, width, height
+                (1, 2, 0), (1, 2, 1),  # noise_pos: along, across
+                (3, 1, 0),  # noise_head
+                (5, 2, 0), (5, 2, 1),  # noise_vel: east, north
+                (10, 1, 0),  # noise_score
+                (4, 1, 0),  # u_flip
+                (11, 1, 0))  # u_confuse
+# rows of the detected truth: length, width, height, position (2), heading, velocity (2),
+# detection probability (the score's mean), range
+_T_SIZE, _T_POS, _T_HEADING, _T_VEL, _T_SCORE, _T_RANGE = 0, 3, 5, 6, 8, 9
+# _CONFUSED_AS[class, pick]: what a confused detection of ``class`` reports, one of the
+# detected classes other than its own by ``pick`` (0 or 1); classes a detector does not
+# report (animal, unknown) pick among all three, so pick 0 or 1 gives the first or second
+_CONFUSED_AS = np.array([[c for c in DETECTED_CLASSES if c != k][:2] for k in range(len(ObjectClass))],
+                        dtype=np.int8)
+_draw_index_cache: dict[int, np.ndarray] = {}
+
+
+def _draw_index(n: int) -> np.ndarray:
+    """(11, n) int64: where each row's draws lie in a scan's buffer of n rows (cached per n)."""
+    index = _draw_index_cache.get(n)
+    if index is None:
+        r = np.arange(n)
+        index = np.array([block * n + stride * r + offset for block, stride, offset in _DRAW_PLACES],
+                         dtype=np.int64).reshape(len(_DRAW_PLACES), n)
+        _draw_index_cache[n] = index
+    return index
 
 
 @dataclass(frozen=True)
@@ -87,6 +127,13 @@ class RsuSensor:
         self.static_walls = occluder_walls(occluders) if config.occluders_block else occluder_walls(())
         self._static_sight = SightWalls.seen_from(self.static_walls, self.origin)
         self._class_factor = np.asarray(config.class_detect_factor, dtype=np.float64)  # by ObjectClass value
+        # (11, 1): each row of _draw_index's draws times this is the noise in its units
+        # (position [m], heading [rad], size [-], velocity [m/s], score [-]; uniforms [-])
+        self._draw_scale = np.array([config.size_sigma_frac] * 3
+                                    + [config.position_sigma_long_m, config.position_sigma_lat_m,
+                                       config.heading_sigma_rad, config.velocity_sigma_mps,
+                                       config.velocity_sigma_mps, config.score_sigma, 1.0, 1.0])[:, None]
+        self._uniform_thresholds = np.array([[config.heading_flip_prob], [config.class_confusion_prob]])  # (2, 1)
 
     # ------------------------------------------------------------------ deterministic parts
     def ranges(self, snapshot: Snapshot) -> np.ndarray:
@@ -169,18 +216,19 @@ class RsuSensor:
         p = self._detection_probability(snapshot, ranges,
                                         self._visible_fraction(snapshot, ranges, snapshot.corners()))
         # draw for every row, detected or not, so one target's fate does not shift the
-        # random stream of the others (common random numbers across configs)
-        u_detect = rng.random(n)
-        noise_pos = rng.standard_normal((n, 2))
-        noise_head = rng.standard_normal(n)
-        u_flip = rng.random(n)
-        noise_vel = rng.standard_normal((n, 2))
-        noise_size = rng.standard_normal((n, 3))
-        noise_score = rng.standard_normal(n)
-        u_confuse = rng.random(n)
+        # random stream of the others (common random numbers across configs). The draws
+        # go, in their stream order, into one buffer (see _draw_index): a Generator's doubles
+        # and normals come one after another with nothing cached between calls, so one
+        # call filling (n, 2) then (n,) equals one filling 3n (tests/sensors check it)
+        draws = np.empty(_DRAWS_PER_ROW * n)
+        rng.random(out=draws[:n])  # u_detect
+        rng.standard_normal(out=draws[n:4 * n])  # noise_pos (n, 2), noise_head (n,)
+        rng.random(out=draws[4 * n:5 * n])  # u_flip
+        rng.standard_normal(out=draws[5 * n:11 * n])  # noise_vel (n, 2), noise_size (n, 3), noise_score (n,)
+        rng.random(out=draws[11 * n:])  # u_confuse
         confuse_pick = rng.integers(0, 2, size=n)
 
-        rows = np.flatnonzero(u_detect < p)
+        rows = np.flatnonzero(draws[:n] < p)
         # then the false alarms and the output shuffle: drawn here, before the noise is
         # applied (which draws nothing), so the stream is the same as drawing them after
         false = self._false_alarms(snapshot.time_s, rng)
@@ -188,48 +236,58 @@ class RsuSensor:
         if false is None:  # nothing to join: compute the detections in their shuffled order directly
             rows = rows[order]
         d = len(rows)
-        grow = 1.0 + c.noise_growth_per_100m * ranges[rows] / 100.0
-        heading = snapshot.heading[rows]
+        # The noise model in stacked form (each numpy call on tiny arrays costs more than
+        # its arithmetic): the detected rows' truth in one (10, D) gather (rows _T_*),
+        # their draws in one (11, D) gather (rows _D_*), each noise scaled by its sigma
+        # in one multiply; every value is the same IEEE operation on the same operands as
+        # the one-quantity-at-a-time model it replaced, so the output is bit for bit equal.
+        truth = np.concatenate((snapshot.length[None], snapshot.width[None], snapshot.height[None],
+                                snapshot.position.T, snapshot.heading[None], snapshot.velocity.T,
+                                p[None], ranges[None]))[:, rows]  # (10, D), rows _T_*
+        g = draws[_draw_index(n)[:, rows]]  # (11, D) in _DRAW order
+        g *= self._draw_scale
+        heading = truth[_T_HEADING]
         # the box's along and across unit vectors, (cos, sin) of heading and heading + pi/2,
         # one trig call each for both angles
         angles = np.empty((2, d))
         angles[0] = heading
         np.add(heading, np.pi / 2, out=angles[1])
-        cos, sin = np.cos(angles), np.sin(angles)  # (2, D): along, across
-        noise_long = noise_pos[rows, 0] * c.position_sigma_long_m
-        noise_lat = noise_pos[rows, 1] * c.position_sigma_lat_m
-        position = np.empty((d, 2))
-        position[:, 0] = (noise_long * cos[0] + noise_lat * cos[1]) * grow
-        position[:, 1] = (noise_long * sin[0] + noise_lat * sin[1]) * grow
-        position += snapshot.position[rows]
-        det_heading = heading + noise_head[rows] * c.heading_sigma_rad * grow
-        det_heading = wrap_angle(det_heading + np.where(u_flip[rows] < c.heading_flip_prob, np.pi, 0.0))
-        size = np.empty((d, 3))
-        size[:, 0], size[:, 1], size[:, 2] = snapshot.length[rows], snapshot.width[rows], snapshot.height[rows]
-        size = np.maximum(size * (1.0 + noise_size[rows] * c.size_sigma_frac * grow[:, None]), MIN_SIZE_M)
-        score = np.minimum(np.maximum(p[rows] + noise_score[rows] * c.score_sigma, MIN_SCORE), 1.0)
-        classes = self._confuse(snapshot.classes[rows], u_confuse[rows] < c.class_confusion_prob,
-                                confuse_pick[rows])
+        trig = np.empty((2, 2, d))  # (cos, sin) x (along, across)
+        np.cos(angles, out=trig[0])
+        np.sin(angles, out=trig[1])
+        # (east, north) offset = along noise * along unit + across noise * across unit,
+        # written over the position noise, then grown with range with the heading and size noise
+        terms = trig * g[_D_POS:_D_POS + 2]  # (2, 2, D)
+        np.add(terms[:, 0], terms[:, 1], out=g[_D_POS:_D_POS + 2])
+        g[_D_SIZE:_D_HEADING + 1] *= 1.0 + c.noise_growth_per_100m * truth[_T_RANGE] / 100.0
+        # position, heading, velocity and score: truth + noise, in one add
+        truth[_T_POS:_T_SCORE + 1] += g[_D_POS:_D_SCORE + 1]
+        uniform_hits = g[_D_FLIP:] < self._uniform_thresholds  # (2, D): heading flipped, class confused
+        det_heading = truth[_T_HEADING]
+        det_heading += uniform_hits[0] * np.pi  # pi or 0
+        det_heading += np.pi  # wrap_angle's (a + pi) % 2 pi - pi, spelt out to skip its checks
+        det_heading %= 2.0 * np.pi
+        det_heading -= np.pi
+        size = truth[_T_SIZE:_T_SIZE + 3]  # (3, D) length, width, height: truth * (1 + noise)
+        g[_D_SIZE:_D_SIZE + 3] += 1.0
+        size *= g[_D_SIZE:_D_SIZE + 3]
+        np.maximum(size, MIN_SIZE_M, out=size)
+        score = truth[_T_SCORE]
+        np.maximum(score, MIN_SCORE, out=score)
+        np.minimum(score, 1.0, out=score)
+        classes = snapshot.classes[rows]
+        if uniform_hits[1].any():  # a confused class becomes one of the two other detected classes
+            classes = np.where(uniform_hits[1], _CONFUSED_AS[classes, confuse_pick[rows]], classes)
         true = Detections(
             time_s=float(snapshot.time_s),
-            position=position,
+            position=truth[_T_POS:_T_POS + 2].T.copy(),  # (D, 2) C order, as every other (D, 2) array
             heading=det_heading,
-            velocity=snapshot.velocity[rows] + noise_vel[rows] * c.velocity_sigma_mps,
-            length=size[:, 0], width=size[:, 1], height=size[:, 2],
-            classes=classes, score=score, truth_id=snapshot.ids[rows].astype(np.int64),
+            velocity=truth[_T_VEL:_T_VEL + 2].T.copy(),
+            length=size[0], width=size[1], height=size[2],
+            classes=classes.astype(np.int8, copy=False), score=score,
+            truth_id=snapshot.ids[rows].astype(np.int64, copy=False),
         )
         return true if false is None else self._shuffle(self._concat(true, false), order)
-
-    @staticmethod
-    def _confuse(classes: np.ndarray, confused: np.ndarray, pick: np.ndarray) -> np.ndarray:
-        """Replace confused classes by one of the two other detected classes."""
-        out = classes.astype(np.int8)  # a copy
-        if not confused.any():
-            return out
-        for i in np.flatnonzero(confused):
-            others = DETECTED_CLASSES[DETECTED_CLASSES != out[i]]
-            out[i] = others[pick[i] % len(others)]
-        return out
 
     def _false_alarms(self, time_s: float, rng: np.random.Generator) -> Detections | None:
         """Poisson-many phantom boxes, uniform over the covered sector's area; None when
@@ -241,7 +299,9 @@ class RsuSensor:
         r = c.range_m * np.sqrt(rng.random(k))  # sqrt: uniform per unit area, not per metre
         half = np.pi if c.fov_deg >= 360.0 else self.half_fov_rad
         bearing = self.facing_rad + (rng.random(k) * 2.0 - 1.0) * half
-        kind = rng.choice(len(DETECTED_CLASSES), size=k, p=FALSE_ALARM_CLASS_WEIGHTS)
+        # Generator.choice(3, size=k, p=FALSE_ALARM_CLASS_WEIGHTS) is this search of k
+        # uniforms in the weights' normalised CDF, after checks that cost more than the draw
+        kind = _FALSE_ALARM_CDF.searchsorted(rng.random(k), side="right")
         size = TYPICAL_SIZE_M[kind] * (1.0 + 0.1 * rng.standard_normal((k, 3)))
         return Detections(
             time_s=float(time_s),
