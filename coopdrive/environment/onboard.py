@@ -26,8 +26,8 @@ from coopdrive.v2x.config import TokenConfig
 from coopdrive.v2x.errors import V2XError
 from coopdrive.v2x.geodesy import GeoOrigin, Pose
 from coopdrive.v2x.mapdata import decode_map, lane_polylines
-from coopdrive.v2x.messages import MapMessage, Sdsm
-from coopdrive.v2x.sdsm import decode_sdsm
+from coopdrive.v2x.messages import MapMessage
+from coopdrive.v2x.sdsm_received import ReceivedSdsm, receive_sdsm
 from coopdrive.v2x.tokens import object_tokens, tokens_as_received
 
 
@@ -47,7 +47,9 @@ class Onboard:
         self.camera: FrontCamera | None = None
         self.frames: list[np.ndarray] = []  # camera images, oldest first, at most 2
         self.visible = np.zeros(0, dtype=bool)  # (N,) rows of the last snapshot the camera sees
-        self.inbox: list[tuple[float, Sdsm]] = []  # (arrival [s], decoded SDSM), newest last
+        # (arrival [s], decoded SDSM), newest last; as columns, the token builder's input
+        # (an entry's .sdsm() is the SI message)
+        self.inbox: list[tuple[float, ReceivedSdsm]] = []
         self.map: MapMessage | None = None
         self.fix: GnssFix | None = None
         self.bytes_received_step = 0  # [B] this step
@@ -81,7 +83,7 @@ class Onboard:
             try:
                 kind = unwrap(d.frame)[0].name
                 if kind == "sdsm":
-                    self.inbox.append((d.arrival_s, decode_sdsm(d.frame)))
+                    self.inbox.append((d.arrival_s, receive_sdsm(d.frame)))
                     self.sdsm_frames.append(d.frame)
                 elif kind == "map":
                     self.map = decode_map(d.frame)

@@ -12,7 +12,7 @@ the ego saw online" holds by construction (a test checks it):
          DetectedObjects of :func:`tracks_to_objects` give)
       -> SdsmPacker (exact UPER sizes, highest priority first, within the bucket)
       -> Channel (rate slots, token bucket, latency, loss) -> ego inbox
-      -> decode_sdsm -> object_tokens (ego frame of the ego's pose estimate)
+      -> receive_sdsm (columns) -> object_tokens (ego frame of the ego's pose estimate)
 
 A driving log stores each RSU's track list exactly as :data:`TRACK_FIELDS` lays it out
 (its ``rsu_tracks`` column), so a different budget, latency, object dropout or detection
@@ -218,7 +218,7 @@ class V2xPath:
         self.channel = Channel(self.channel_config, rng if rng is not None else np.random.default_rng(0))
         self.writers = [SdsmWriter(context.sdsm, self.origin, site.position_m, bytes.fromhex(site.source_id))
                         for site in context.rsus]
-        self.inbox: dict[str, list[tuple[float, Any]]] = {}  # ego -> (arrival time, decoded Sdsm)
+        self.inbox: dict[str, list[tuple[float, Any]]] = {}  # ego -> (arrival time, ReceivedSdsm)
 
     def send(self, now_s: float, rsu: int, tracks: Mapping[str, np.ndarray],
              egos: Mapping[str, np.ndarray]) -> bytes | None:
@@ -240,7 +240,7 @@ class V2xPath:
         """Frames that reached ``ego`` by ``now_s`` and its ObjectTokens (tokens, mask, keys)
         for an ego at ``pose`` = (x [m], y [m], heading [rad]), its own estimate."""
         from coopdrive.v2x.geodesy import Pose
-        from coopdrive.v2x.sdsm import decode_sdsm
+        from coopdrive.v2x.sdsm_received import receive_sdsm
         from coopdrive.v2x.tokens import object_tokens
 
         deliveries = self.channel.deliver(now_s, ego)
@@ -248,7 +248,7 @@ class V2xPath:
                       + [s.link.rate_hz for s in self.channel_config.per_sender])
         keep_s = self.context.tokens.max_age_s + 1.0 / slowest  # older objects are dropped anyway
         box = [(t, m) for t, m in self.inbox.get(ego, []) if t >= now_s - keep_s]
-        box += [(d.arrival_s, decode_sdsm(d.frame)) for d in deliveries]
+        box += [(d.arrival_s, receive_sdsm(d.frame)) for d in deliveries]
         self.inbox[ego] = box
         epoch = self.writers[0].epoch  # every writer shares the SDSM config's epoch
         x, y, heading = (float(v) for v in pose[:3])

@@ -43,6 +43,7 @@ from coopdrive.geometry import rotate, world_to_frame
 from coopdrive.v2x.config import TokenConfig
 from coopdrive.v2x.geodesy import GeoOrigin, Pose
 from coopdrive.v2x.messages import ObjectClass, Sdsm
+from coopdrive.v2x.sdsm_received import ReceivedSdsm
 
 
 
@@ -76,6 +77,9 @@ CLASS_DEFAULT_SIZE: dict[ObjectClass, tuple[float, float, float]] = {
 }
 _ONE_HOT = {ObjectClass.VEHICLE: TokenFeature.IS_VEHICLE, ObjectClass.PEDESTRIAN: TokenFeature.IS_PEDESTRIAN,
             ObjectClass.CYCLIST: TokenFeature.IS_CYCLIST}
+# the two rules above as tables by ObjectClass value: (5, 3) sizes [m], one-hot column (-1: none)
+_DEFAULT_SIZE = np.array([CLASS_DEFAULT_SIZE[c] for c in ObjectClass], dtype=np.float64)
+_ONE_HOT_COLUMN = np.array([_ONE_HOT.get(c, -1) for c in ObjectClass], dtype=np.int64)
 
 
 class ObjectTokens(NamedTuple):
@@ -86,76 +90,81 @@ class ObjectTokens(NamedTuple):
     keys: tuple[tuple[bytes, int], ...]  # (sourceID, objectID) of the filled rows
 
 
-def message_time_s(msg: Sdsm, epoch: datetime) -> float | None:
+def message_time_s(msg: Sdsm | ReceivedSdsm, epoch: datetime) -> float | None:
     """[s] simulation time of the message's time stamp (None if incomplete)."""
     if msg.header.time_utc is None:
         return None
     return (msg.header.time_utc - epoch).total_seconds()
 
 
-def object_tokens(messages: Iterable[Sdsm], ego: Pose, origin: GeoOrigin, now_s: float,
+def object_tokens(messages: Iterable[Sdsm | ReceivedSdsm], ego: Pose, origin: GeoOrigin, now_s: float,
                   config: TokenConfig, epoch: datetime) -> ObjectTokens:
     """Tokens of every object in ``messages`` for a receiver at pose ``ego``.
 
+    ``messages`` are SI messages or, cheaper, the receiver's columns of them
+    (:func:`coopdrive.v2x.sdsm_received.receive_sdsm`; the same tokens to the bit).
     ``origin`` is the scenario's geo origin (the world frame's); ``epoch`` the wall-clock
     time of simulation time 0 (``coopdrive.v2x.writer.sim_epoch(sdsm_config)``).
+
+    All messages' objects are placed in one vectorised pass; the age, range and
+    newest-measurement rules pick the rows, and only the kept ones become tokens (each
+    row's numbers are the same operations whichever rows are computed with it).
     """
-    parts = [_message_rows(msg, ego, origin, now_s, config, epoch) for msg in messages if msg.objects]
-    keys = [k for p in parts for k in p[0]]
-    measured = np.concatenate([p[1] for p in parts]) if parts else np.zeros(0)
-    table = np.concatenate([p[2] for p in parts]) if parts else np.zeros((0, TOKEN_DIM))
-    newest: dict[tuple[bytes, int], int] = {}  # key -> row of its newest measurement (the first of equals)
-    for j, key in enumerate(keys):
-        if key not in newest or measured[j] > measured[newest[key]]:
-            newest[key] = j
-    order = sorted(newest.items(), key=lambda kv: (math.hypot(table[kv[1], TokenFeature.X],
-                                                              table[kv[1], TokenFeature.Y]), kv[0]))
-    order = order[: config.max_tokens]
+    msgs = [m if isinstance(m, ReceivedSdsm) else ReceivedSdsm.of_sdsm(m) for m in messages]
+    msgs = [m for m in msgs if len(m)]
     tokens = np.zeros((config.max_tokens, TOKEN_DIM), dtype=np.float32)  # (M, 13)
     mask = np.zeros(config.max_tokens, dtype=bool)  # (M,)
-    tokens[: len(order)] = table[[j for _, j in order]]
-    mask[: len(order)] = True
+    if not msgs:
+        return ObjectTokens(tokens, mask, ())
+    world = np.concatenate([m.world_enu(origin) for m in msgs])  # (K, 3) east, north, up [m]
+    measured = np.concatenate([_measured_s(m, now_s, epoch) for m in msgs])  # (K,) [s]
+    velocity = np.concatenate([m.columns.velocity_en for m in msgs])  # (K, 2) east, north [m/s]
+    age = now_s - measured  # (K,) [s]
+    xy = world[:, :2]
+    if config.extrapolate:
+        xy = xy + velocity * age[:, None]
+    local = world_to_frame(xy, (ego.x_m, ego.y_m), ego.heading_rad)  # (K, 2) x forward, y left
+    ranges = [math.hypot(x, y) for x, y in local.tolist()]  # math.hypot: its rounding, not np.hypot's
+    ages, times = age.tolist(), measured.tolist()
+    newest: dict[tuple[bytes, int], int] = {}  # key -> row of its newest measurement (the first of equals)
+    j = 0
+    for m in msgs:
+        source = m.header.source_id
+        for object_id in m.columns.object_id:
+            if ages[j] <= config.max_age_s and ranges[j] <= config.max_range_m:
+                key = (source, object_id)
+                k = newest.get(key)
+                if k is None or times[j] > times[k]:
+                    newest[key] = j
+            j += 1
+    order = sorted(newest.items(), key=lambda kv: (ranges[kv[1]], kv[0]))[: config.max_tokens]
+    rows = [j for _, j in order]
+    if rows:
+        classes = np.concatenate([m.columns.object_class for m in msgs])[rows]
+        sizes = np.concatenate([m.columns.size_m for m in msgs])[rows]
+        heading = np.concatenate([m.columns.heading_rad for m in msgs])[rows].tolist()
+        absent = np.isnan(sizes) | (sizes == 0.0)  # a decoded size of 0 counts as absent
+        rel = [0.0 if math.isnan(h) else h - ego.heading_rad for h in heading]
+        table = np.zeros((len(rows), TOKEN_DIM), dtype=np.float64)
+        table[:, TokenFeature.X:TokenFeature.Z] = local[rows]
+        table[:, TokenFeature.Z] = world[rows, 2] - ego.z_m
+        table[:, TokenFeature.LENGTH:TokenFeature.SIN_HEADING] = np.where(absent, _DEFAULT_SIZE[classes], sizes)
+        table[:, TokenFeature.SIN_HEADING] = [math.sin(r) for r in rel]
+        table[:, TokenFeature.COS_HEADING] = [math.cos(r) for r in rel]
+        table[:, TokenFeature.VX:TokenFeature.IS_VEHICLE] = rotate(velocity[rows], -ego.heading_rad)
+        hot = _ONE_HOT_COLUMN[classes]
+        one_hot = np.flatnonzero(hot >= 0)
+        table[one_hot, hot[one_hot]] = 1.0
+        tokens[: len(rows)] = table
+        mask[: len(rows)] = True
     return ObjectTokens(tokens, mask, tuple(k for k, _ in order))
 
 
-def _message_rows(msg: Sdsm, ego: Pose, origin: GeoOrigin, now_s: float, config: TokenConfig,
-                  epoch: datetime) -> tuple[list[tuple[bytes, int]], np.ndarray, np.ndarray]:
-    """One message's objects within age and range: their keys, measurement times (K,) [s]
-    and float64 tokens (K, 13), in message order."""
-    h = msg.header
-    ref = GeoOrigin(h.ref_lat_deg, h.ref_lon_deg, origin.alt_m if h.ref_alt_m is None else h.ref_alt_m)
-    objs = msg.objects
-    east = np.array([o.east_m for o in objs])
-    north = np.array([o.north_m for o in objs])
-    up = np.array([0.0 if o.up_m is None else o.up_m for o in objs])
-    wx, wy, wz = (np.atleast_1d(a) for a in ref.enu_to_enu(origin, east, north, up))
+def _measured_s(msg: ReceivedSdsm, now_s: float, epoch: datetime) -> np.ndarray:
+    """(K,) [s] simulation time of each object's measurement (``now_s`` when the message's
+    time stamp is incomplete: age 0)."""
     stamp = message_time_s(msg, epoch)
-    measured = np.array([now_s if stamp is None else stamp + o.time_offset_s for o in objs])  # (K,) [s]
-    age = now_s - measured  # (K,) [s]
-    velocity = np.array([o.velocity_en for o in objs], dtype=np.float64).reshape(-1, 2)  # (K, 2) east, north
-    world = np.stack([wx, wy], axis=-1)  # (K, 2)
-    if config.extrapolate:
-        world = world + velocity * age[:, None]
-    local = world_to_frame(world, (ego.x_m, ego.y_m), ego.heading_rad)  # (K, 2) x forward, y left
-    local_v = rotate(velocity, -ego.heading_rad)  # (K, 2) ground velocity in the ego frame
-    keep = [i for i in range(len(objs)) if age[i] <= config.max_age_s
-            and math.hypot(float(local[i, 0]), float(local[i, 1])) <= config.max_range_m]
-    table = np.zeros((len(keep), TOKEN_DIM), dtype=np.float64)
-    if keep:
-        kept = [objs[i] for i in keep]
-        sizes = np.array([[o.length_m or d[0], o.width_m or d[1], o.height_m or d[2]]
-                          for o, d in ((o, CLASS_DEFAULT_SIZE[o.object_class]) for o in kept)])
-        rel = [0.0 if o.heading_rad is None else o.heading_rad - ego.heading_rad for o in kept]
-        table[:, TokenFeature.X:TokenFeature.Z] = local[keep]
-        table[:, TokenFeature.Z] = wz[keep] - ego.z_m
-        table[:, TokenFeature.LENGTH:TokenFeature.SIN_HEADING] = sizes
-        table[:, TokenFeature.SIN_HEADING] = [math.sin(r) for r in rel]
-        table[:, TokenFeature.COS_HEADING] = [math.cos(r) for r in rel]
-        table[:, TokenFeature.VX:TokenFeature.IS_VEHICLE] = local_v[keep]
-        for row, o in enumerate(kept):
-            if o.object_class in _ONE_HOT:
-                table[row, _ONE_HOT[o.object_class]] = 1.0
-    return [(h.source_id, objs[i].object_id) for i in keep], measured[keep], table
+    return np.full(len(msg), now_s) if stamp is None else stamp + msg.columns.time_offset_s
 
 
 def self_echo_rows(tokens: np.ndarray, length_m: float, width_m: float, margin_m: float) -> np.ndarray:
