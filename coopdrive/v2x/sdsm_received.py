@@ -105,10 +105,11 @@ def _raw_members(value: dict[str, Any]) -> tuple:
 def object_columns(values: Sequence[dict[str, Any]]) -> ObjectColumns:
     """The columns of validated J2735 DetectedObjectData values: per member the
     operation :func:`coopdrive.v2x.sdsm.object_from_j2735` applies, for all objects at once."""
-    rows = [_raw_members(v) for v in values]
-    raw = np.array([r[:11] for r in rows], dtype=np.int64).reshape(-1, 11)  # (K, 11)
-    steps = np.array([r[11:] for r in rows], dtype=np.float64).reshape(-1, 3)  # (K, 3) [m] per LSB
-    f = raw.astype(np.float64)  # exact: every member is far below 2**53
+    # one table of every raw integer and LSB step: the integers are far below 2**53 and
+    # _ABSENT a power of two, so float64 holds each exactly
+    f = np.array([_raw_members(v) for v in values], dtype=np.float64).reshape(-1, 14)  # (K, 14)
+    raw = f[:, :11]  # the members, as _raw_members orders them
+    steps = f[:, 11:]  # (K, 3) [m] per LSB
     sent_z = raw[:, 4] != _ABSENT
     speed = raw[:, 5] != U.SPEED.unavailable
     heading = raw[:, 6] != U.HEADING_UNITS
@@ -125,7 +126,7 @@ def object_columns(values: Sequence[dict[str, Any]]) -> ObjectColumns:
     velocity = [(s * math.cos(h), s * math.sin(h)) if known else (0.0, 0.0)
                 for s, h, known in zip(speed_mps.tolist(), heading_rad.tolist(), (speed & heading).tolist())]
     return ObjectColumns(
-        object_id=raw[:, 0].tolist(),
+        object_id=raw[:, 0].astype(np.int64).tolist(),
         object_class=raw[:, 1].astype(np.int8),
         east_m=f[:, 2] * U.OBJECT_DISTANCE.step,
         north_m=f[:, 3] * U.OBJECT_DISTANCE.step,
