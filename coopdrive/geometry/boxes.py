@@ -48,20 +48,28 @@ def paired_boxes_overlap(corners_a: np.ndarray, corners_b: np.ndarray) -> np.nda
     up (no all-pairs matrix is built). Separating-axis test on the 4 edge directions;
     touching boxes (zero-area contact) count as overlapping, as a collision check wants.
 
-    Written corner by corner with elementwise maxima: numpy reduces a length-4 last axis
-    slowly, and a right-of-way check tests thousands of pairs at once.
+    The corners are laid out (corner, x/y, box a/b, pair) in one buffer, so that each
+    step is one numpy call over every pair, both boxes and all axes, and the extremes
+    over the 4 corners are reductions over the leading axis (numpy reduces a length-4
+    last axis slowly, and a right-of-way check tests thousands of pairs at once). Most
+    calls test a handful of pairs: the number of numpy calls is the cost, not the size.
+    Every projection is ``ux * x + uy * y`` with ``u = edge / max(|edge|, EPS)``.
     """
-    pts = np.stack([np.asarray(corners_a, dtype=np.float64), np.asarray(corners_b, dtype=np.float64)])  # (2, ..., 4, 2)
-    x, y = pts[..., 0], pts[..., 1]  # (2, ..., 4)
-    ex, ey = x[..., 0:2] - x[..., 1:3], y[..., 0:2] - y[..., 1:3]  # (2, ..., 2) edges c0 - c1, c1 - c2
-    norm = np.maximum(np.sqrt(ex * ex + ey * ey), EPS)  # np.linalg.norm's own sum of squares
-    ux = np.concatenate([ex[0] / norm[0], ex[1] / norm[1]], axis=-1)  # (..., 4) the unit axes of a, then b
-    uy = np.concatenate([ey[0] / norm[0], ey[1] / norm[1]], axis=-1)
-    p = [ux * x[..., c:c + 1] + uy * y[..., c:c + 1] for c in range(4)]  # per corner: (2, ..., 4 axes)
-    hi = np.maximum(np.maximum(p[0], p[1]), np.maximum(p[2], p[3]))
-    lo = np.minimum(np.minimum(p[0], p[1]), np.minimum(p[2], p[3]))
-    separated = (hi[0] < lo[1]) | (hi[1] < lo[0])  # (..., 4)
-    return ~(separated[..., 0] | separated[..., 1] | separated[..., 2] | separated[..., 3])
+    a = np.asarray(corners_a, dtype=np.float64)
+    lead = a.shape[:-2]
+    pts = np.empty((4, 2, 2, a[..., 0, 0].size))  # (corner, x/y, box a/b, pair)
+    pts[:, :, 0] = a.reshape(-1, 4, 2).transpose(1, 2, 0)
+    pts[:, :, 1] = np.asarray(corners_b, dtype=np.float64).reshape(-1, 4, 2).transpose(1, 2, 0)
+    edge = pts[0:2] - pts[1:3]  # (2 edges c0 - c1 and c1 - c2, x/y, box, pair)
+    sq = edge * edge
+    norm = np.sqrt(sq[:, 0] + sq[:, 1])  # np.linalg.norm's own sum of squares
+    axes = edge / np.maximum(norm, EPS, out=norm)[:, None]  # unit axes (edge, x/y, box, pair)
+    # projections (corner, edge, axis's box, corner's box, pair)
+    proj = axes[None, :, 0, :, None] * pts[:, None, None, 0] + axes[None, :, 1, :, None] * pts[:, None, None, 1]
+    hi = np.maximum.reduce(proj, axis=0)  # (edge, axis's box, corner's box, pair)
+    lo = np.minimum.reduce(proj, axis=0)
+    separated = (hi[:, :, 0] < lo[:, :, 1]) | (hi[:, :, 1] < lo[:, :, 0])  # (edge, axis's box, pair)
+    return ~np.logical_or.reduce(separated.reshape(4, -1), axis=0).reshape(lead)
 
 
 def boxes_overlap(corners_a: np.ndarray, corners_b: np.ndarray) -> np.ndarray:

@@ -128,6 +128,20 @@ class PolylineSet:
         distinct = np.ones(len(self.arclength), dtype=bool)
         distinct[:-1] = (self.points[1:] != self.points[:-1]).any(axis=1)
         self.all_finite = bool((np.isfinite(self.slope).all(axis=1) & distinct)[used].all())
+        # What pose_at gathers, one table per index kind, so that a lookup is one gather
+        # (most calls pose a few rows: the number of numpy calls is the cost). Per point:
+        # arc length, point, slope and the heading of the segment from it to the next
+        # (np.arctan2 per element: the same value as from a gathered segment).
+        heading = np.zeros(len(self.arclength))
+        delta = self.points[1:] - self.points[:-1]
+        heading[:-1] = np.arctan2(delta[:, 1], delta[:, 0])
+        self._at_point = np.column_stack([self.arclength, self.points, self.slope, heading])  # (P, 6)
+        # per polyline: arc length of its first and last point, key shift; its last point
+        # and last segment (int64: indexes)
+        last = self.starts[1:] - 1
+        self._at_row = np.column_stack([self.arclength[self.starts[:-1]], self.arclength[last],
+                                        np.arange(len(arcs)) * self.span]).reshape(-1, 3)  # (Q, 3)
+        self._row_last = np.column_stack([last, last - 1]).reshape(-1, 2)  # (Q, 2)
 
     def __len__(self) -> int:
         return len(self.starts) - 1
@@ -135,38 +149,42 @@ class PolylineSet:
     def pose_at(self, rows: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Positions (N, ..., 2) [m] and headings (N, ...) [rad] at arc lengths ``s``
         (N, ...) [m] along polyline ``rows[n]`` (N,) of each row, clamped to its ends."""
-        arc, pts = self.arclength, self.points
+        arc = self.arclength
         s = np.asarray(s, dtype=np.float64)
         rows = np.asarray(rows, dtype=np.int64)
         lead = (-1,) + (1,) * (s.ndim - 1)  # each row's polyline, broadcast over the trailing axes of s
-        lo = self.starts[rows].reshape(lead)  # index of each row's first point
-        hi = (self.starts[rows + 1] - 1).reshape(lead)  # and of its last
-        s = np.clip(s, arc[lo], arc[hi])
+        # ndarray.take rather than [] indexing: the same gather, a fraction of the call overhead
+        at_row = self._at_row.take(rows, axis=0).reshape(lead + (3,))
+        last = self._row_last.take(rows, axis=0).reshape(lead + (2,))
+        hi = last[..., 0]  # index of each row's last point
+        # maximum then minimum is np.clip's value but for the sign of a zero s, which only
+        # matters on a sample, where the sample itself is returned
+        s = np.minimum(np.maximum(s, at_row[..., 0]), at_row[..., 1])
         # shifting is monotone, so every sample at or before s is counted: j is never too
         # small; a later sample rounded onto the same key as s makes it too large
-        j = np.searchsorted(self.keys, s + (rows * self.span).reshape(lead), side="right") - 1
+        j = np.searchsorted(self.keys, s + at_row[..., 2], side="right") - 1
         while True:  # exact: the last sample of the row's own polyline with arclength <= s
-            down = arc[j] > s  # never at lo, where arclength <= s after the clip
-            if not down.any():
+            arc_j = arc.take(j)
+            down = arc_j > s  # never at the row's first point, where arclength <= s after the clip
+            if not np.count_nonzero(down):
                 break
             j = j - down
-        k = np.minimum(j, hi - 1)  # the segment a pose lies on (the last one at the end)
-        x0, x1 = arc[k], arc[k + 1]
-        p0, p1 = pts[k], pts[k + 1]  # (N, ..., 2)
-        slope = self.slope[k]
+        k = np.minimum(j, last[..., 1])  # the segment a pose lies on (the last one at the end)
+        seg = self._at_point.take(k, axis=0)  # (N, ..., 6)
+        x0, p0, slope = seg[..., 0], seg[..., 1:3], seg[..., 3:5]
         if self.all_finite:
             xy = slope * (s - x0)[..., None] + p0
         else:
+            x1, p1 = arc[k + 1], self.points[k + 1]
             with np.errstate(invalid="ignore"):  # inf * 0 after a repeated point: overwritten below
                 xy = slope * (s - x0)[..., None] + p0
                 bad = np.isnan(xy)
                 if bad.any():  # np.interp's fallback for a non-finite slope: from the segment's other end
                     xy = np.where(bad, slope * (s - x1)[..., None] + p1, xy)
                     xy = np.where(np.isnan(xy) & (p0 == p1), p0, xy)
-        on_sample = ((j == hi) | (arc[j] == s))[..., None]  # np.interp returns the sample itself
-        xy = np.where(on_sample, pts[j], xy)
-        d = p1 - p0
-        return xy, np.arctan2(d[..., 1], d[..., 0])
+        on_sample = ((j == hi) | (arc_j == s))[..., None]  # np.interp returns the sample itself
+        xy = np.where(on_sample, self.points.take(j, axis=0), xy)
+        return xy, seg[..., 5].copy()
 
 
 class Polyline:
