@@ -144,13 +144,20 @@ class Route:
                          floor_mps: float = 0.0) -> np.ndarray:
         """(T,) [m] arc lengths at ``times`` [s] (increasing, after now) of a vehicle at
         ``s_now`` that would be at ``s_free`` on a straight road, slowed wherever that
-        takes a bend faster than ``curve_speed`` (but never below ``floor_mps``)."""
-        out = np.empty(len(times))
+        takes a bend faster than ``curve_speed`` (but never below ``floor_mps``).
+
+        Python floats throughout (the same IEEE operations as numpy's), with
+        :meth:`curve_speed`'s lookup written out: it runs once per step and vehicle."""
+        table = self.curve_speed_table
+        last = len(table) - 1
+        out = []
         here, s_prev, t_prev = float(s_now), float(s_now), 0.0
-        for k, (sk, t) in enumerate(zip(np.asarray(s_free, dtype=np.float64).tolist(), times.tolist())):
-            here += min(sk - s_prev, max(self.curve_speed(here), floor_mps) * (t - t_prev))
-            out[k], s_prev, t_prev = here, sk, t
-        return out
+        for sk, t in zip(np.asarray(s_free, dtype=np.float64).tolist(), times.tolist()):
+            limit = table[min(max(int(here / CURVE_GRID_M), 0), last)]
+            here += min(sk - s_prev, max(limit, floor_mps) * (t - t_prev))
+            out.append(here)
+            s_prev, t_prev = sk, t
+        return np.array(out, dtype=np.float64)
 
 
 class _RoutePack:
@@ -183,6 +190,9 @@ class _RoutePack:
         self.table = np.concatenate(tables) if tables else np.zeros(0)  # every route's curve_speed_table
         self.table_start = np.cumsum(sizes) - sizes  # (Q,) where each one starts in `table`
         self.table_last = sizes - 1  # (Q,) its last entry
+        # RouteSet._reach_table's cache, (floor [m/s], time step [s]) -> array [m]: a new
+        # dict per build, so that a RouteSet keeps the one that matches its `table`
+        self.reach: dict[tuple[float, float], np.ndarray] = {}
 
 
 _PACK = _RoutePack()
@@ -203,6 +213,7 @@ class RouteSet:
         self.polylines, self.table = _PACK.polylines, _PACK.table
         self.table_start = _PACK.table_start[self.rows]  # (N,) where each row's curve_speed_table starts
         self.table_last = _PACK.table_last[self.rows]  # (N,) its last entry
+        self.reach = _PACK.reach
 
     def __len__(self) -> int:
         return len(self.rows)
@@ -212,6 +223,7 @@ class RouteSet:
         out = object.__new__(RouteSet)
         out.rows, out.polylines, out.table = self.rows[which], self.polylines, self.table
         out.table_start, out.table_last = self.table_start[which], self.table_last[which]
+        out.reach = self.reach
         return out
 
     def pose_at(self, s: np.ndarray, which: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -223,17 +235,48 @@ class RouteSet:
     def slowed_for_bends(self, s_now: np.ndarray, s_free: np.ndarray, times: np.ndarray,
                          floor_mps: float = 0.0) -> np.ndarray:
         """(N, T) :meth:`Route.slowed_for_bends` of every row: ``s_now`` (N,) [m], ``s_free``
-        (N, T) [m] at ``times`` (T,) [s]. The same float operations, all rows at once."""
-        here = np.array(s_now, dtype=np.float64)
-        s_prev, t_prev = here.copy(), 0.0
+        (N, T) [m] at ``times`` (T,) [s]. The same float operations, all rows at once.
+
+        Each step depends on the one before, so this is a loop over the T steps, and a
+        step's cost is its number of numpy calls (N is a few dozen at most). What does not
+        depend on the step before is done before the loop: the straight-road advance of
+        each step, and per time step the speed table floored and times the step's
+        duration (``max(table, floor)[i] * dt`` is ``max(table[i], floor) * dt``: the same
+        two roundings, done once per table instead of once per lookup)."""
+        here = np.array(s_now, dtype=np.float64).reshape(-1)
         s_free = np.asarray(s_free, dtype=np.float64)
-        out = np.empty(s_free.shape)
-        for k, t in enumerate(np.asarray(times, dtype=np.float64).tolist()):
-            cell = np.minimum(np.maximum((here / CURVE_GRID_M).astype(np.int64), 0), self.table_last)
-            limit = np.maximum(self.table[self.table_start + cell], floor_mps)
-            here = here + np.minimum(s_free[:, k] - s_prev, limit * (t - t_prev))
-            out[:, k], s_prev, t_prev = here, s_free[:, k], t
-        return out
+        n, steps = s_free.shape
+        t_all = np.asarray(times, dtype=np.float64).tolist()
+        dt = [t - t_prev for t, t_prev in zip(t_all, [0.0] + t_all[:-1])]  # Python floats: the same IEEE subtraction
+        reach = [self._reach_table(float(floor_mps), d) for d in dt]  # [m] per table entry: the most a step may advance
+        free = s_free.T  # (T, N)
+        advance = np.empty((steps, n))  # [m] the straight-road advance over each step
+        np.subtract(free[:1], here, out=advance[:1])
+        np.subtract(free[1:], free[:-1], out=advance[1:])
+        out = np.empty((steps, n))  # (T, N): each step writes its row, transposed once at the end
+        q = np.empty(n)
+        cell = np.empty(n, dtype=np.int64)
+        start, last = self.table_start, self.table_last
+        for k in range(steps):
+            cell[...] = np.divide(here, _GRID, out=q)  # truncating cast, as astype(np.int64)
+            np.add(start, np.minimum(np.maximum(cell, _ZERO, out=cell), last, out=cell), out=cell)
+            step = reach[k].take(cell)
+            here = np.add(here, np.minimum(advance[k], step, out=step), out=out[k])
+        return np.ascontiguousarray(out.T)
+
+    def _reach_table(self, floor_mps: float, dt: float) -> np.ndarray:
+        """``max(table, floor_mps) * dt`` [m], cached per (floor, dt) in the pack build's dict."""
+        key = (floor_mps, dt)
+        table = self.reach.get(key)
+        if table is None:
+            if len(self.reach) >= 32:  # callers use one or two floors and a few time steps
+                self.reach.clear()
+            table = self.reach[key] = np.maximum(self.table, floor_mps) * dt
+        return table
+
+
+_GRID = np.array(CURVE_GRID_M)  # 0-d arrays: numpy converts a Python scalar operand on every call
+_ZERO = np.zeros((), dtype=np.int64)
 
 
 def resolve_lanes(network: RoadNetwork, start: LaneIndex, destination: str) -> tuple[LaneIndex, ...]:
