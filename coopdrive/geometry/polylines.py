@@ -7,6 +7,7 @@ lateral offset of the closest point) is written once, here, for all of them.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,6 +34,10 @@ class PolylineSegments:
     length2: np.ndarray  # (S,) [m^2] squared length, at least 1e-12 (no zero divisors)
     length: np.ndarray  # (S,) [m] sqrt(length2)
     heading: np.ndarray  # (S,) [rad] direction of each segment
+    # (2, S) [m] start and delta again, x and y rows contiguous: the one-point projection
+    # works on whole rows (fewer, faster numpy calls than on strided columns)
+    start_xy: np.ndarray
+    delta_xy: np.ndarray
 
 
 def polyline_segments(points: np.ndarray) -> PolylineSegments:
@@ -41,7 +46,36 @@ def polyline_segments(points: np.ndarray) -> PolylineSegments:
     start = points[:-1]
     delta = points[1:] - start
     length2 = np.maximum((delta ** 2).sum(-1), 1e-12)
-    return PolylineSegments(start, delta, length2, np.sqrt(length2), np.arctan2(delta[:, 1], delta[:, 0]))
+    return PolylineSegments(start, delta, length2, np.sqrt(length2), np.arctan2(delta[:, 1], delta[:, 0]),
+                            np.ascontiguousarray(start.T), np.ascontiguousarray(delta.T))
+
+
+def _project_point(x: float, y: float, start_xy: np.ndarray, delta_xy: np.ndarray, length2: np.ndarray,
+                   arclength: np.ndarray) -> tuple[float, float]:
+    """:func:`project_on_polyline` of the one point (x, y) [m]: the same float operations
+    on (S,) rows (``start_xy`` and ``delta_xy`` (2, S) [m], ``length2`` (S,) [m^2]), in
+    place where a temporary is not read again, and the closest segment's arithmetic on
+    Python floats (IEEE doubles, as numpy's scalars; sqrt is correctly rounded in both)."""
+    ax, ay = start_xy
+    dx, dy = delta_xy
+    rel_x, rel_y = x - ax, y - ay
+    u = rel_x * dx
+    u += rel_y * dy  # the dot product, x term first
+    u /= length2
+    np.minimum(np.maximum(u, 0.0, out=u), 1.0, out=u)
+    off_x = dx * u
+    off_x += ax
+    np.subtract(x, off_x, out=off_x)  # from the foot to the point
+    off_y = dy * u
+    off_y += ay
+    np.subtract(y, off_y, out=off_y)
+    d = np.hypot(off_x, off_y, out=off_x)
+    j = int(d.argmin())
+    u_j, d_j = float(u[j]), float(d[j])
+    s = float(arclength[j]) + u_j * math.sqrt(float(length2[j]))
+    cross = float(dx[j]) * float(rel_y[j]) - float(dy[j]) * float(rel_x[j])
+    sign = 1.0 if cross > 0.0 else -1.0 if cross < 0.0 else 0.0 if cross == 0.0 else cross  # np.sign, NaN kept
+    return s, sign * d_j
 
 
 def project_on_polyline(xy: np.ndarray, points: np.ndarray, arclength: np.ndarray,
@@ -52,6 +86,19 @@ def project_on_polyline(xy: np.ndarray, points: np.ndarray, arclength: np.ndarra
     polyline's :func:`polyline_segments`, if the caller keeps them (same result, faster)."""
     xy = np.asarray(xy, dtype=np.float64)
     flat = xy.reshape(-1, 2)  # (K, 2)
+    if len(flat) == 1:  # one point (a vehicle on its route, the ego on its plan): the common call
+        x, y = flat[0].tolist()
+        if segments is None:  # only what the projection reads, not all of polyline_segments
+            rows = np.asarray(points, dtype=np.float64).T  # (2, P)
+            start_xy = np.ascontiguousarray(rows[:, :-1])
+            delta_xy = rows[:, 1:] - start_xy
+            sq = delta_xy * delta_xy
+            length2 = np.maximum(np.add(sq[0], sq[1], out=sq[0]), 1e-12)  # (delta ** 2).sum(-1)'s sum
+        else:
+            start_xy, delta_xy, length2 = segments.start_xy, segments.delta_xy, segments.length2
+        s, lateral = _project_point(x, y, start_xy, delta_xy, length2, arclength)
+        shape = xy.shape[:-1]
+        return np.array(s).reshape(shape), np.array(lateral).reshape(shape)
     seg = polyline_segments(points) if segments is None else segments
     a, ab = seg.start, seg.delta  # (S, 2)
     rel = flat[:, None] - a  # (K, S, 2)
@@ -61,12 +108,6 @@ def project_on_polyline(xy: np.ndarray, points: np.ndarray, arclength: np.ndarra
     u = np.minimum(np.maximum(dot / seg.length2, 0.0), 1.0)  # (K, S)
     off = flat[:, None] - (a + u[..., None] * ab)  # (K, S, 2) from the foot to the point
     d = np.hypot(off[..., 0], off[..., 1])  # (K, S)
-    if len(flat) == 1:  # one point (a vehicle on its route): scalar arithmetic, same IEEE results
-        j = int(np.argmin(d[0]))
-        rel_j, ab_j = rel[0, j], ab[j]
-        s = arclength[j] + u[0, j] * seg.length[j]
-        lateral = np.sign(ab_j[0] * rel_j[1] - ab_j[1] * rel_j[0]) * d[0, j]
-        return np.full(xy.shape[:-1], s), np.full(xy.shape[:-1], lateral)
     j = np.argmin(d, axis=1)
     rows = np.arange(len(flat))
     s = arclength[j] + u[rows, j] * seg.length[j]
