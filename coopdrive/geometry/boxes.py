@@ -9,6 +9,8 @@ sensing and metric work is a handful of numpy calls, never a Python loop over pa
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from coopdrive.geometry.frames import EPS, cross2
@@ -57,7 +59,16 @@ def paired_boxes_overlap(corners_a: np.ndarray, corners_b: np.ndarray) -> np.nda
     """
     a = np.asarray(corners_a, dtype=np.float64)
     lead = a.shape[:-2]
-    pts = np.empty((4, 2, 2, a[..., 0, 0].size))  # (corner, x/y, box a/b, pair)
+    pairs = a[..., 0, 0].size
+    if 0 < pairs <= _FEW_PAIRS:
+        flat_a = a.reshape(pairs, 8).tolist()
+        flat_b = np.asarray(corners_b, dtype=np.float64).reshape(pairs, 8).tolist()
+        values = [v for box in flat_a + flat_b for v in box]
+        # finite and far from overflow: then no projection is NaN, and Python's max/min
+        # pick the same extremes as np.maximum/np.minimum (which NaN would tell apart)
+        if math.isfinite(sum(values)) and -_SAFE_M < min(values) and max(values) < _SAFE_M:
+            return np.array([_pair_overlaps(pa, pb) for pa, pb in zip(flat_a, flat_b)], dtype=bool).reshape(lead)
+    pts = np.empty((4, 2, 2, pairs))  # (corner, x/y, box a/b, pair)
     pts[:, :, 0] = a.reshape(-1, 4, 2).transpose(1, 2, 0)
     pts[:, :, 1] = np.asarray(corners_b, dtype=np.float64).reshape(-1, 4, 2).transpose(1, 2, 0)
     edge = pts[0:2] - pts[1:3]  # (2 edges c0 - c1 and c1 - c2, x/y, box, pair)
@@ -70,6 +81,30 @@ def paired_boxes_overlap(corners_a: np.ndarray, corners_b: np.ndarray) -> np.nda
     lo = np.minimum.reduce(proj, axis=0)
     separated = (hi[:, :, 0] < lo[:, :, 1]) | (hi[:, :, 1] < lo[:, :, 0])  # (edge, axis's box, pair)
     return ~np.logical_or.reduce(separated.reshape(4, -1), axis=0).reshape(lead)
+
+
+_FEW_PAIRS = 3  # up to this many pairs, Python floats beat the dozens of numpy calls of the batched test
+_SAFE_M = 1e150  # [m] |corner coordinates| below this cannot overflow a projection
+
+
+def _pair_overlaps(a: list[float], b: list[float]) -> bool:
+    """:func:`paired_boxes_overlap` of one pair of boxes, each its 4 corners flattened to
+    8 finite floats (x0, y0, ..., x3, y3) [m]: the same IEEE operations per axis and
+    projection, in Python floats (sqrt is correctly rounded in both), stopping at the
+    first separating axis (the batched test's answer: any separating axis separates)."""
+    ax0, ay0, ax1, ay1, ax2, ay2, ax3, ay3 = a
+    bx0, by0, bx1, by1, bx2, by2, bx3, by3 = b
+    for box in (a, b):
+        for ex, ey in ((box[0] - box[2], box[1] - box[3]), (box[2] - box[4], box[3] - box[5])):
+            norm = math.sqrt(ex * ex + ey * ey)
+            if norm < EPS:  # np.maximum(norm, EPS); norm is never NaN here
+                norm = EPS
+            ux, uy = ex / norm, ey / norm
+            pa = (ux * ax0 + uy * ay0, ux * ax1 + uy * ay1, ux * ax2 + uy * ay2, ux * ax3 + uy * ay3)
+            pb = (ux * bx0 + uy * by0, ux * bx1 + uy * by1, ux * bx2 + uy * by2, ux * bx3 + uy * by3)
+            if max(pa) < min(pb) or max(pb) < min(pa):
+                return False
+    return True
 
 
 def boxes_overlap(corners_a: np.ndarray, corners_b: np.ndarray) -> np.ndarray:
