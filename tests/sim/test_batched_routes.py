@@ -104,3 +104,41 @@ def test_distances_to_standing_equal_one_vehicle_at_a_time():
     none = rules.distances_to_standing(RouteSet([]), np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0),
                                        np.zeros((2, 4, 2)), np.zeros((0, 2), dtype=bool))
     assert none.shape == (0,)
+
+
+def _slowed_reference(route, s_now, s_free, times, floor_mps=0.0):
+    """Route.slowed_for_bends as first written: curve_speed per step, numpy's own floats."""
+    out = np.empty(len(times))
+    here, s_prev, t_prev = float(s_now), float(s_now), 0.0
+    for k, (sk, t) in enumerate(zip(np.asarray(s_free, dtype=np.float64).tolist(), times.tolist())):
+        here += min(sk - s_prev, max(route.curve_speed(here), floor_mps) * (t - t_prev))
+        out[k], s_prev, t_prev = here, sk, t
+    return out
+
+
+def test_bend_slowing_of_sets_and_routes_equals_the_step_by_step_reference_at_the_edges():
+    """From before the route start to past its end, standing and fast, with and without a
+    floor, on uneven time steps; no rows, one row, rows sharing a route; RouteSet's cached
+    tables per (floor, step) reused across calls and floors."""
+    rng = np.random.default_rng(9)
+    uneven = np.array([0.25, 0.5, 1.5, 1.6, 3.0])
+    slowed_somewhere = False
+    for times in (rules.TIMES[1:], uneven):
+        for floor in (0.0, rules.CREEP_MPS, 0.0, 20.0):
+            for n in (0, 1, 2, 13):
+                picks = [ROUTES[i] for i in rng.integers(0, len(ROUTES), n)]
+                lengths = np.array([r.length for r in picks]).reshape(n)
+                s_now = rng.uniform(-0.1, 1.1, n) * lengths
+                if n:
+                    s_now[0] = -3.0  # before the start: the first table entry
+                v = rng.uniform(0.0, 15.0, n)
+                v[-1:] = 0.0  # standing: the floor decides nothing
+                free = s_now[:, None] + v[:, None] * times
+                got = RouteSet(picks).slowed_for_bends(s_now, free, times, floor)
+                assert got.shape == (n, len(times)) and got.flags.c_contiguous
+                for k, r in enumerate(picks):
+                    want = _slowed_reference(r, s_now[k], free[k], times, floor)
+                    assert got[k].tobytes() == want.tobytes()
+                    assert r.slowed_for_bends(s_now[k], free[k], times, floor).tobytes() == want.tobytes()
+                    slowed_somewhere |= bool((want < free[k]).any())
+    assert slowed_somewhere  # some bend slowed someone: the table lookups are tested
