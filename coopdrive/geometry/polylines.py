@@ -122,7 +122,10 @@ def interp_polyline(points: np.ndarray, arclength: np.ndarray, s: np.ndarray,
     """Positions (..., 2) [m] and headings (...) [rad] at arc lengths ``s``, clamped to
     the ends (a route's pose: nothing lies past its last point). ``segments``: the
     polyline's :func:`polyline_segments`, if the caller keeps them (same result, faster)."""
-    s = np.minimum(np.maximum(np.asarray(s, dtype=np.float64), arclength[0]), arclength[-1])
+    s = np.asarray(s, dtype=np.float64)
+    if segments is not None and s.ndim == 0 and s == s:  # one arc length, not NaN: a vehicle on its route
+        return _interp_point(points, arclength, float(s), segments.heading)
+    s = np.minimum(np.maximum(s, arclength[0]), arclength[-1])
     x = np.interp(s, arclength, points[:, 0])
     y = np.interp(s, arclength, points[:, 1])
     # s >= arclength[0], so the segment index is never negative; only s at the end needs the cap
@@ -133,6 +136,33 @@ def interp_polyline(points: np.ndarray, arclength: np.ndarray, s: np.ndarray,
         return xy, segments.heading[k]
     d = points[k + 1] - points[k]
     return xy, np.arctan2(d[..., 1], d[..., 0])
+
+
+def _interp_point(points: np.ndarray, arclength: np.ndarray, s: float,
+                  heading: np.ndarray) -> tuple[np.ndarray, np.floating]:
+    """:func:`interp_polyline` at the one arc length ``s`` [m] (not NaN): np.interp's own
+    formula (the sample itself on a sample, else ``slope * (s - x0) + y0``, from the
+    other end where that is NaN) on Python floats, the same IEEE operations; ``heading``
+    (S,) [rad] of each segment. Returns a (2,) position and a numpy float heading, as
+    the batched path does for a 0-d ``s``."""
+    last = len(arclength) - 1
+    s = min(max(s, float(arclength[0])), float(arclength[last]))  # the sign of a zero s: it lies on a sample
+    j = int(arclength.searchsorted(s, side="right")) - 1  # the last sample at or before s
+    if j == last or float(arclength[j]) == s:
+        xy = points[j].copy()
+    else:
+        x0, x1 = float(arclength[j]), float(arclength[j + 1])
+        out = []
+        for y0, y1 in zip(points[j].tolist(), points[j + 1].tolist()):
+            slope = (y1 - y0) / (x1 - x0)
+            y = slope * (s - x0) + y0
+            if y != y:  # NaN (an infinite slope): from the segment's other end, else the repeated value
+                y = slope * (s - x1) + y1
+                if y != y and y0 == y1:
+                    y = y0
+            out.append(y)
+        xy = np.array(out)
+    return xy, heading[min(j, last - 1)]
 
 
 class PolylineSet:

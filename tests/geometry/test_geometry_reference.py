@@ -248,3 +248,29 @@ def test_polyline_set_poses_of_any_shape_equal_interp_polyline():
             _same(h[k], want_h)
     xy, h = ps.pose_at(np.zeros(0, dtype=np.int64), np.zeros((0, 4)))
     assert xy.shape == (0, 4, 2) and h.shape == (0, 4)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_pose_at_one_arc_length_equals_the_reference(seed):
+    """interp_polyline's one-arc-length path (kept segments, a 0-d s) against the batched
+    reference: on samples, between them, past both ends, signed zeros, repeated points;
+    NaN keeps the batched path."""
+    rng = np.random.default_rng(seed)
+    points, s = _route(rng, 60)
+    segments = g.polyline_segments(points)
+    at = np.concatenate([rng.uniform(-5.0, s[-1] + 5.0, 40), s, [0.0, -0.0, s[-1], np.nextafter(s[-1], 0.0), np.nan]])
+    for v in at:
+        for query in (v, np.float64(v), np.array(v)):
+            got, want = g.interp_polyline(points, s, query, segments), _interp_reference(points, s, query)
+            _same(got[0], want[0])
+            _same(got[1], want[1])
+            assert type(got[1]) is type(g.interp_polyline(points, s, np.array([v]), segments)[1][0])
+    # a non-finite point: np.interp's fallbacks from the other end of the segment
+    wild = np.array([[0.0, 0.0], [1.0, np.inf], [2.0, 1.0], [2.0, 1.0], [3.0, 5.0]])
+    arc = np.array([0.0, 1.0, 2.0, 2.0, 3.0])
+    segments = g.polyline_segments(wild)
+    with np.errstate(invalid="ignore"):
+        for v in (0.25, 1.0, 1.5, 2.0, 2.5):
+            got, want = g.interp_polyline(wild, arc, v, segments), _interp_reference(wild, arc, v)
+            _same(got[0], want[0])
+            _same(got[1], want[1])
