@@ -9,6 +9,8 @@ sensing and metric work is a handful of numpy calls, never a Python loop over pa
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from coopdrive.geometry.frames import EPS, cross2
@@ -48,20 +50,61 @@ def paired_boxes_overlap(corners_a: np.ndarray, corners_b: np.ndarray) -> np.nda
     up (no all-pairs matrix is built). Separating-axis test on the 4 edge directions;
     touching boxes (zero-area contact) count as overlapping, as a collision check wants.
 
-    Written corner by corner with elementwise maxima: numpy reduces a length-4 last axis
-    slowly, and a right-of-way check tests thousands of pairs at once.
+    The corners are laid out (corner, x/y, box a/b, pair) in one buffer, so that each
+    step is one numpy call over every pair, both boxes and all axes, and the extremes
+    over the 4 corners are reductions over the leading axis (numpy reduces a length-4
+    last axis slowly, and a right-of-way check tests thousands of pairs at once). Most
+    calls test a handful of pairs: the number of numpy calls is the cost, not the size.
+    Every projection is ``ux * x + uy * y`` with ``u = edge / max(|edge|, EPS)``.
     """
-    pts = np.stack([np.asarray(corners_a, dtype=np.float64), np.asarray(corners_b, dtype=np.float64)])  # (2, ..., 4, 2)
-    x, y = pts[..., 0], pts[..., 1]  # (2, ..., 4)
-    ex, ey = x[..., 0:2] - x[..., 1:3], y[..., 0:2] - y[..., 1:3]  # (2, ..., 2) edges c0 - c1, c1 - c2
-    norm = np.maximum(np.sqrt(ex * ex + ey * ey), EPS)  # np.linalg.norm's own sum of squares
-    ux = np.concatenate([ex[0] / norm[0], ex[1] / norm[1]], axis=-1)  # (..., 4) the unit axes of a, then b
-    uy = np.concatenate([ey[0] / norm[0], ey[1] / norm[1]], axis=-1)
-    p = [ux * x[..., c:c + 1] + uy * y[..., c:c + 1] for c in range(4)]  # per corner: (2, ..., 4 axes)
-    hi = np.maximum(np.maximum(p[0], p[1]), np.maximum(p[2], p[3]))
-    lo = np.minimum(np.minimum(p[0], p[1]), np.minimum(p[2], p[3]))
-    separated = (hi[0] < lo[1]) | (hi[1] < lo[0])  # (..., 4)
-    return ~(separated[..., 0] | separated[..., 1] | separated[..., 2] | separated[..., 3])
+    a = np.asarray(corners_a, dtype=np.float64)
+    lead = a.shape[:-2]
+    pairs = a[..., 0, 0].size
+    if 0 < pairs <= _FEW_PAIRS:
+        flat_a = a.reshape(pairs, 8).tolist()
+        flat_b = np.asarray(corners_b, dtype=np.float64).reshape(pairs, 8).tolist()
+        values = [v for box in flat_a + flat_b for v in box]
+        # finite and far from overflow: then no projection is NaN, and Python's max/min
+        # pick the same extremes as np.maximum/np.minimum (which NaN would tell apart)
+        if math.isfinite(sum(values)) and -_SAFE_M < min(values) and max(values) < _SAFE_M:
+            return np.array([_pair_overlaps(pa, pb) for pa, pb in zip(flat_a, flat_b)], dtype=bool).reshape(lead)
+    pts = np.empty((4, 2, 2, pairs))  # (corner, x/y, box a/b, pair)
+    pts[:, :, 0] = a.reshape(-1, 4, 2).transpose(1, 2, 0)
+    pts[:, :, 1] = np.asarray(corners_b, dtype=np.float64).reshape(-1, 4, 2).transpose(1, 2, 0)
+    edge = pts[0:2] - pts[1:3]  # (2 edges c0 - c1 and c1 - c2, x/y, box, pair)
+    sq = edge * edge
+    norm = np.sqrt(sq[:, 0] + sq[:, 1])  # np.linalg.norm's own sum of squares
+    axes = edge / np.maximum(norm, EPS, out=norm)[:, None]  # unit axes (edge, x/y, box, pair)
+    # projections (corner, edge, axis's box, corner's box, pair)
+    proj = axes[None, :, 0, :, None] * pts[:, None, None, 0] + axes[None, :, 1, :, None] * pts[:, None, None, 1]
+    hi = np.maximum.reduce(proj, axis=0)  # (edge, axis's box, corner's box, pair)
+    lo = np.minimum.reduce(proj, axis=0)
+    separated = (hi[:, :, 0] < lo[:, :, 1]) | (hi[:, :, 1] < lo[:, :, 0])  # (edge, axis's box, pair)
+    return ~np.logical_or.reduce(separated.reshape(4, -1), axis=0).reshape(lead)
+
+
+_FEW_PAIRS = 3  # up to this many pairs, Python floats beat the dozens of numpy calls of the batched test
+_SAFE_M = 1e150  # [m] |corner coordinates| below this cannot overflow a projection
+
+
+def _pair_overlaps(a: list[float], b: list[float]) -> bool:
+    """:func:`paired_boxes_overlap` of one pair of boxes, each its 4 corners flattened to
+    8 finite floats (x0, y0, ..., x3, y3) [m]: the same IEEE operations per axis and
+    projection, in Python floats (sqrt is correctly rounded in both), stopping at the
+    first separating axis (the batched test's answer: any separating axis separates)."""
+    ax0, ay0, ax1, ay1, ax2, ay2, ax3, ay3 = a
+    bx0, by0, bx1, by1, bx2, by2, bx3, by3 = b
+    for box in (a, b):
+        for ex, ey in ((box[0] - box[2], box[1] - box[3]), (box[2] - box[4], box[3] - box[5])):
+            norm = math.sqrt(ex * ex + ey * ey)
+            if norm < EPS:  # np.maximum(norm, EPS); norm is never NaN here
+                norm = EPS
+            ux, uy = ex / norm, ey / norm
+            pa = (ux * ax0 + uy * ay0, ux * ax1 + uy * ay1, ux * ax2 + uy * ay2, ux * ax3 + uy * ay3)
+            pb = (ux * bx0 + uy * by0, ux * bx1 + uy * by1, ux * bx2 + uy * by2, ux * bx3 + uy * by3)
+            if max(pa) < min(pb) or max(pb) < min(pa):
+                return False
+    return True
 
 
 def boxes_overlap(corners_a: np.ndarray, corners_b: np.ndarray) -> np.ndarray:

@@ -7,6 +7,7 @@ lateral offset of the closest point) is written once, here, for all of them.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,6 +34,10 @@ class PolylineSegments:
     length2: np.ndarray  # (S,) [m^2] squared length, at least 1e-12 (no zero divisors)
     length: np.ndarray  # (S,) [m] sqrt(length2)
     heading: np.ndarray  # (S,) [rad] direction of each segment
+    # (2, S) [m] start and delta again, x and y rows contiguous: the one-point projection
+    # works on whole rows (fewer, faster numpy calls than on strided columns)
+    start_xy: np.ndarray
+    delta_xy: np.ndarray
 
 
 def polyline_segments(points: np.ndarray) -> PolylineSegments:
@@ -41,7 +46,36 @@ def polyline_segments(points: np.ndarray) -> PolylineSegments:
     start = points[:-1]
     delta = points[1:] - start
     length2 = np.maximum((delta ** 2).sum(-1), 1e-12)
-    return PolylineSegments(start, delta, length2, np.sqrt(length2), np.arctan2(delta[:, 1], delta[:, 0]))
+    return PolylineSegments(start, delta, length2, np.sqrt(length2), np.arctan2(delta[:, 1], delta[:, 0]),
+                            np.ascontiguousarray(start.T), np.ascontiguousarray(delta.T))
+
+
+def _project_point(x: float, y: float, start_xy: np.ndarray, delta_xy: np.ndarray, length2: np.ndarray,
+                   arclength: np.ndarray) -> tuple[float, float]:
+    """:func:`project_on_polyline` of the one point (x, y) [m]: the same float operations
+    on (S,) rows (``start_xy`` and ``delta_xy`` (2, S) [m], ``length2`` (S,) [m^2]), in
+    place where a temporary is not read again, and the closest segment's arithmetic on
+    Python floats (IEEE doubles, as numpy's scalars; sqrt is correctly rounded in both)."""
+    ax, ay = start_xy
+    dx, dy = delta_xy
+    rel_x, rel_y = x - ax, y - ay
+    u = rel_x * dx
+    u += rel_y * dy  # the dot product, x term first
+    u /= length2
+    np.minimum(np.maximum(u, 0.0, out=u), 1.0, out=u)
+    off_x = dx * u
+    off_x += ax
+    np.subtract(x, off_x, out=off_x)  # from the foot to the point
+    off_y = dy * u
+    off_y += ay
+    np.subtract(y, off_y, out=off_y)
+    d = np.hypot(off_x, off_y, out=off_x)
+    j = int(d.argmin())
+    u_j, d_j = float(u[j]), float(d[j])
+    s = float(arclength[j]) + u_j * math.sqrt(float(length2[j]))
+    cross = float(dx[j]) * float(rel_y[j]) - float(dy[j]) * float(rel_x[j])
+    sign = 1.0 if cross > 0.0 else -1.0 if cross < 0.0 else 0.0 if cross == 0.0 else cross  # np.sign, NaN kept
+    return s, sign * d_j
 
 
 def project_on_polyline(xy: np.ndarray, points: np.ndarray, arclength: np.ndarray,
@@ -52,6 +86,19 @@ def project_on_polyline(xy: np.ndarray, points: np.ndarray, arclength: np.ndarra
     polyline's :func:`polyline_segments`, if the caller keeps them (same result, faster)."""
     xy = np.asarray(xy, dtype=np.float64)
     flat = xy.reshape(-1, 2)  # (K, 2)
+    if len(flat) == 1:  # one point (a vehicle on its route, the ego on its plan): the common call
+        x, y = flat[0].tolist()
+        if segments is None:  # only what the projection reads, not all of polyline_segments
+            rows = np.asarray(points, dtype=np.float64).T  # (2, P)
+            start_xy = np.ascontiguousarray(rows[:, :-1])
+            delta_xy = rows[:, 1:] - start_xy
+            sq = delta_xy * delta_xy
+            length2 = np.maximum(np.add(sq[0], sq[1], out=sq[0]), 1e-12)  # (delta ** 2).sum(-1)'s sum
+        else:
+            start_xy, delta_xy, length2 = segments.start_xy, segments.delta_xy, segments.length2
+        s, lateral = _project_point(x, y, start_xy, delta_xy, length2, arclength)
+        shape = xy.shape[:-1]
+        return np.array(s).reshape(shape), np.array(lateral).reshape(shape)
     seg = polyline_segments(points) if segments is None else segments
     a, ab = seg.start, seg.delta  # (S, 2)
     rel = flat[:, None] - a  # (K, S, 2)
@@ -61,12 +108,6 @@ def project_on_polyline(xy: np.ndarray, points: np.ndarray, arclength: np.ndarra
     u = np.minimum(np.maximum(dot / seg.length2, 0.0), 1.0)  # (K, S)
     off = flat[:, None] - (a + u[..., None] * ab)  # (K, S, 2) from the foot to the point
     d = np.hypot(off[..., 0], off[..., 1])  # (K, S)
-    if len(flat) == 1:  # one point (a vehicle on its route): scalar arithmetic, same IEEE results
-        j = int(np.argmin(d[0]))
-        rel_j, ab_j = rel[0, j], ab[j]
-        s = arclength[j] + u[0, j] * seg.length[j]
-        lateral = np.sign(ab_j[0] * rel_j[1] - ab_j[1] * rel_j[0]) * d[0, j]
-        return np.full(xy.shape[:-1], s), np.full(xy.shape[:-1], lateral)
     j = np.argmin(d, axis=1)
     rows = np.arange(len(flat))
     s = arclength[j] + u[rows, j] * seg.length[j]
@@ -81,7 +122,10 @@ def interp_polyline(points: np.ndarray, arclength: np.ndarray, s: np.ndarray,
     """Positions (..., 2) [m] and headings (...) [rad] at arc lengths ``s``, clamped to
     the ends (a route's pose: nothing lies past its last point). ``segments``: the
     polyline's :func:`polyline_segments`, if the caller keeps them (same result, faster)."""
-    s = np.minimum(np.maximum(np.asarray(s, dtype=np.float64), arclength[0]), arclength[-1])
+    s = np.asarray(s, dtype=np.float64)
+    if segments is not None and s.ndim == 0 and s == s:  # one arc length, not NaN: a vehicle on its route
+        return _interp_point(points, arclength, float(s), segments.heading)
+    s = np.minimum(np.maximum(s, arclength[0]), arclength[-1])
     x = np.interp(s, arclength, points[:, 0])
     y = np.interp(s, arclength, points[:, 1])
     # s >= arclength[0], so the segment index is never negative; only s at the end needs the cap
@@ -92,6 +136,33 @@ def interp_polyline(points: np.ndarray, arclength: np.ndarray, s: np.ndarray,
         return xy, segments.heading[k]
     d = points[k + 1] - points[k]
     return xy, np.arctan2(d[..., 1], d[..., 0])
+
+
+def _interp_point(points: np.ndarray, arclength: np.ndarray, s: float,
+                  heading: np.ndarray) -> tuple[np.ndarray, np.floating]:
+    """:func:`interp_polyline` at the one arc length ``s`` [m] (not NaN): np.interp's own
+    formula (the sample itself on a sample, else ``slope * (s - x0) + y0``, from the
+    other end where that is NaN) on Python floats, the same IEEE operations; ``heading``
+    (S,) [rad] of each segment. Returns a (2,) position and a numpy float heading, as
+    the batched path does for a 0-d ``s``."""
+    last = len(arclength) - 1
+    s = min(max(s, float(arclength[0])), float(arclength[last]))  # the sign of a zero s: it lies on a sample
+    j = int(arclength.searchsorted(s, side="right")) - 1  # the last sample at or before s
+    if j == last or float(arclength[j]) == s:
+        xy = points[j].copy()
+    else:
+        x0, x1 = float(arclength[j]), float(arclength[j + 1])
+        out = []
+        for y0, y1 in zip(points[j].tolist(), points[j + 1].tolist()):
+            slope = (y1 - y0) / (x1 - x0)
+            y = slope * (s - x0) + y0
+            if y != y:  # NaN (an infinite slope): from the segment's other end, else the repeated value
+                y = slope * (s - x1) + y1
+                if y != y and y0 == y1:
+                    y = y0
+            out.append(y)
+        xy = np.array(out)
+    return xy, heading[min(j, last - 1)]
 
 
 class PolylineSet:
@@ -128,6 +199,20 @@ class PolylineSet:
         distinct = np.ones(len(self.arclength), dtype=bool)
         distinct[:-1] = (self.points[1:] != self.points[:-1]).any(axis=1)
         self.all_finite = bool((np.isfinite(self.slope).all(axis=1) & distinct)[used].all())
+        # What pose_at gathers, one table per index kind, so that a lookup is one gather
+        # (most calls pose a few rows: the number of numpy calls is the cost). Per point:
+        # arc length, point, slope and the heading of the segment from it to the next
+        # (np.arctan2 per element: the same value as from a gathered segment).
+        heading = np.zeros(len(self.arclength))
+        delta = self.points[1:] - self.points[:-1]
+        heading[:-1] = np.arctan2(delta[:, 1], delta[:, 0])
+        self._at_point = np.column_stack([self.arclength, self.points, self.slope, heading])  # (P, 6)
+        # per polyline: arc length of its first and last point, key shift; its last point
+        # and last segment (int64: indexes)
+        last = self.starts[1:] - 1
+        self._at_row = np.column_stack([self.arclength[self.starts[:-1]], self.arclength[last],
+                                        np.arange(len(arcs)) * self.span]).reshape(-1, 3)  # (Q, 3)
+        self._row_last = np.column_stack([last, last - 1]).reshape(-1, 2)  # (Q, 2)
 
     def __len__(self) -> int:
         return len(self.starts) - 1
@@ -135,38 +220,42 @@ class PolylineSet:
     def pose_at(self, rows: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Positions (N, ..., 2) [m] and headings (N, ...) [rad] at arc lengths ``s``
         (N, ...) [m] along polyline ``rows[n]`` (N,) of each row, clamped to its ends."""
-        arc, pts = self.arclength, self.points
+        arc = self.arclength
         s = np.asarray(s, dtype=np.float64)
         rows = np.asarray(rows, dtype=np.int64)
         lead = (-1,) + (1,) * (s.ndim - 1)  # each row's polyline, broadcast over the trailing axes of s
-        lo = self.starts[rows].reshape(lead)  # index of each row's first point
-        hi = (self.starts[rows + 1] - 1).reshape(lead)  # and of its last
-        s = np.clip(s, arc[lo], arc[hi])
+        # ndarray.take rather than [] indexing: the same gather, a fraction of the call overhead
+        at_row = self._at_row.take(rows, axis=0).reshape(lead + (3,))
+        last = self._row_last.take(rows, axis=0).reshape(lead + (2,))
+        hi = last[..., 0]  # index of each row's last point
+        # maximum then minimum is np.clip's value but for the sign of a zero s, which only
+        # matters on a sample, where the sample itself is returned
+        s = np.minimum(np.maximum(s, at_row[..., 0]), at_row[..., 1])
         # shifting is monotone, so every sample at or before s is counted: j is never too
         # small; a later sample rounded onto the same key as s makes it too large
-        j = np.searchsorted(self.keys, s + (rows * self.span).reshape(lead), side="right") - 1
+        j = np.searchsorted(self.keys, s + at_row[..., 2], side="right") - 1
         while True:  # exact: the last sample of the row's own polyline with arclength <= s
-            down = arc[j] > s  # never at lo, where arclength <= s after the clip
-            if not down.any():
+            arc_j = arc.take(j)
+            down = arc_j > s  # never at the row's first point, where arclength <= s after the clip
+            if not np.count_nonzero(down):
                 break
             j = j - down
-        k = np.minimum(j, hi - 1)  # the segment a pose lies on (the last one at the end)
-        x0, x1 = arc[k], arc[k + 1]
-        p0, p1 = pts[k], pts[k + 1]  # (N, ..., 2)
-        slope = self.slope[k]
+        k = np.minimum(j, last[..., 1])  # the segment a pose lies on (the last one at the end)
+        seg = self._at_point.take(k, axis=0)  # (N, ..., 6)
+        x0, p0, slope = seg[..., 0], seg[..., 1:3], seg[..., 3:5]
         if self.all_finite:
             xy = slope * (s - x0)[..., None] + p0
         else:
+            x1, p1 = arc[k + 1], self.points[k + 1]
             with np.errstate(invalid="ignore"):  # inf * 0 after a repeated point: overwritten below
                 xy = slope * (s - x0)[..., None] + p0
                 bad = np.isnan(xy)
                 if bad.any():  # np.interp's fallback for a non-finite slope: from the segment's other end
                     xy = np.where(bad, slope * (s - x1)[..., None] + p1, xy)
                     xy = np.where(np.isnan(xy) & (p0 == p1), p0, xy)
-        on_sample = ((j == hi) | (arc[j] == s))[..., None]  # np.interp returns the sample itself
-        xy = np.where(on_sample, pts[j], xy)
-        d = p1 - p0
-        return xy, np.arctan2(d[..., 1], d[..., 0])
+        on_sample = ((j == hi) | (arc_j == s))[..., None]  # np.interp returns the sample itself
+        xy = np.where(on_sample, self.points.take(j, axis=0), xy)
+        return xy, seg[..., 5].copy()
 
 
 class Polyline:
