@@ -23,8 +23,8 @@ steps/s of each side and its ratio to the baseline (``ratio_world``, ``ratio_no_
 10, 20 and 40 road users, and the vector env's aggregate steps/s with N = 1, 8
 and 32 worlds in one process and with 2 worker processes. Resets are timed apart.
 
-    python benchmarks/env_speed.py            # 20 episodes x 40 steps per side
-    python benchmarks/env_speed.py --quick    # under a minute
+    python benchmarks/env_speed.py            # 20 episodes of 20 s (40 steps) per side
+    python benchmarks/env_speed.py --quick    # 3 episodes per side: under a minute
 """
 
 from __future__ import annotations
@@ -284,15 +284,17 @@ def run_interleaved(sides: dict, episodes: int, steps: int, desc: str) -> dict:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                      formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
-    parser.add_argument("--quick", action="store_true", help="fewer, shorter episodes (under a minute)")
-    parser.add_argument("--episodes", type=int, default=None, help="episodes per side (default 20, quick 4)")
-    parser.add_argument("--steps", type=int, default=None, help="most steps per episode (default 40, quick 20)")
+    parser.add_argument("--quick", action="store_true", help="3 episodes per side, shorter tables (under a minute)")
+    parser.add_argument("--episodes", type=int, default=None, help="episodes per side (default 20, quick 3)")
+    parser.add_argument("--steps", type=int, default=None, help="most steps per episode (default 40: the whole 20 s)")
     parser.add_argument("--no-scaling", action="store_true", help="skip the 10/20/40 road-user table")
     parser.add_argument("--no-vector", action="store_true", help="skip the vector env")
     parser.add_argument("--json", action="store_true", help="end with one JSON object")
     args = parser.parse_args(argv)
-    episodes = args.episodes or (4 if args.quick else 20)
-    steps = args.steps or (20 if args.quick else 40)
+    # whole 20 s episodes in both modes: traffic builds up over an episode, and highway-env's
+    # step grows with it faster than ours, so half episodes would measure another ratio
+    episodes = args.episodes or (3 if args.quick else 20)
+    steps = args.steps or 40
 
     sides = {"highway_env": HighwayEnv(), "world": World(), "no_v2x": Env(v2x=False),
              "full": Env(v2x=True, by_part=True)}
@@ -312,7 +314,7 @@ def main(argv=None) -> int:
 
     scaling = []
     if not args.no_scaling:
-        n_ep, n_steps = (1, 10) if args.quick else (4, 40)
+        n_ep, n_steps = (1, 40) if args.quick else (4, 40)
         # highway-env gets initial_vehicle_count = the same number; its entry lanes hold
         # fewer, so its mean vehicle count is printed beside ours
         for users in SCALING_ROAD_USERS:
