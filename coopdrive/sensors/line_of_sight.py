@@ -130,13 +130,13 @@ class SightWalls:
         """The 4 side walls of each box, as :func:`vehicle_walls` builds them, seen from
         ``origin`` (2,) [m]: ``corners`` (V, 4, 2) [m], ``height`` (V,) [m], ``owner`` (V,) rows."""
         terms = np.empty((_N_TERMS, 4 * len(corners)))
-        np.subtract(corners[:, _NEXT_CORNER], corners, out=terms[0:2].T.reshape(-1, 4, 2))
+        np.subtract(corners.take(_NEXT_CORNER, axis=1), corners, out=terms[0:2].T.reshape(-1, 4, 2))
         np.subtract(corners, np.asarray(origin, dtype=np.float64), out=terms[2:4].T.reshape(-1, 4, 2))
         # each wall ends at the next wall's start: its end's bearing and distance are those
         # of the next corner (terms 7 and 8 hold the corners' until _finish overwrites them)
         np.arctan2(terms[3], terms[2], out=terms[7])
         np.hypot(terms[2], terms[3], out=terms[8])
-        ends = terms[7:9].reshape(2, -1, 4)[:, :, _NEXT_CORNER].reshape(2, -1)
+        ends = terms[7:9].reshape(2, -1, 4).take(_NEXT_CORNER, axis=2).reshape(2, -1)
         return SightWalls._finish(terms, np.repeat(height, 4), np.repeat(owner, 4), ends[0], ends[1],
                                   terms[7], terms[8])
 
@@ -185,7 +185,7 @@ def _candidate_pairs(d: np.ndarray, walls: SightWalls) -> tuple[np.ndarray, np.n
     bearing = np.arctan2(d[:, 1], d[:, 0])  # (R,): rays of length 0 get 0 and never block
     np.fmin(bearing, np.pi, out=bearing)  # NaN (a ray that never blocks) to pi: the bearings sort
     order = np.argsort(bearing)
-    ray_bearing = bearing[order]
+    ray_bearing = bearing.take(order)
     # the sorted bearings one turn down, as they are and one turn up: each sector (< 2 pi
     # wide, within (-2 pi - margin, 2 pi + margin)) is one run of it, with no ray twice
     turns = np.concatenate((ray_bearing - 2.0 * np.pi, ray_bearing, ray_bearing + 2.0 * np.pi))
@@ -198,7 +198,7 @@ def _candidate_pairs(d: np.ndarray, walls: SightWalls) -> tuple[np.ndarray, np.n
     start -= count
     place = np.arange(total) + np.repeat(first - start, count)
     place %= r
-    return order[place], wall
+    return order.take(place), wall
 
 
 def blocked_sight_lines(origin: np.ndarray, origin_height: float, ends: np.ndarray, end_height: np.ndarray,
@@ -218,20 +218,21 @@ def blocked_sight_lines(origin: np.ndarray, origin_height: float, ends: np.ndarr
         return np.zeros(len(ends), dtype=bool)
     d = np.asarray(ends, dtype=np.float64) - np.asarray(origin, dtype=np.float64)  # (R, 2)
     ray, wall = _candidate_pairs(d, walls)
-    ex, ey, qx, qy, q_cross_e, height, owner = walls.terms[:7, wall]  # (7, K)
-    dx, dy = d[ray].T  # (K,)
+    # (take: numpy's fast path for gathers along one axis, a few times faster than [])
+    ex, ey, qx, qy, q_cross_e, height, owner = walls.terms[:7].take(wall, axis=1)  # (7, K)
+    dx, dy = d.take(ray, axis=0).T  # (K,)
     denom = dx * ey - dy * ex
     # NaN where (nearly) parallel: every comparison below is then False, so a parallel
     # wall never blocks, as segment_hits' "no crossing" (inf) never does
     denom = np.where(np.abs(denom) > EPS, denom, np.nan)
     t = q_cross_e / denom
     u = (qx * dy - qy * dx) / denom
-    rise = np.asarray(end_height, dtype=np.float64)[ray] - origin_height
+    rise = np.asarray(end_height, dtype=np.float64).take(ray) - origin_height
     hit = (t >= 0.0) & (t < SHORT_OF_TARGET) & (u >= 0.0) & (u <= 1.0)
     hit &= origin_height + t * rise < height  # the line passes below the wall's top
-    hit &= owner != np.asarray(ray_owner, dtype=np.float64)[ray]
+    hit &= owner != np.asarray(ray_owner, dtype=np.float64).take(ray)
     blocked = np.zeros(len(d), dtype=bool)
-    blocked[ray[hit]] = True
+    blocked[ray.compress(hit)] = True
     return blocked
 
 

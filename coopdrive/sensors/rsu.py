@@ -166,27 +166,33 @@ class RsuSensor:
 
     def _visible_fraction(self, snapshot: Snapshot, ranges: np.ndarray, corners: np.ndarray) -> np.ndarray:
         """:meth:`visible_fraction` given the snapshot's ranges and (N, 4, 2) box corners."""
-        frac = np.zeros(len(snapshot))
+        n = len(snapshot)
         rows = np.flatnonzero(self._coverage(snapshot, ranges))
         if len(rows) == 0:
-            return frac
+            return np.zeros(n)
         walls = self._static_sight
         if self.config.vehicles_occlude:  # the vehicle_walls() of this instant
             boxes = np.flatnonzero((snapshot.classes == ObjectClass.VEHICLE)
                                    & (snapshot.height >= self.config.occluding_vehicle_min_height_m))
-            walls = SightWalls.concat(walls, SightWalls.of_boxes(corners[boxes], snapshot.height[boxes], boxes,
-                                                                 self.origin))
+            walls = SightWalls.concat(walls, SightWalls.of_boxes(corners.take(boxes, axis=0),
+                                                                 snapshot.height.take(boxes), boxes, self.origin))
         k = N_SAMPLE_POINTS
         if len(walls) == 0:
+            frac = np.zeros(n)
             frac[rows] = 1.0
             return frac
+        points, height = sample_points(snapshot, corners), snapshot.height
+        if len(rows) < n:  # (a 360-degree sensor often covers every row: nothing to gather)
+            points, height = points.take(rows, axis=0), height.take(rows)
         # wall owners are Snapshot rows, and so are the rays' owners: a target's own
         # walls never block its sight lines
-        blocked = blocked_sight_lines(self.origin, self.config.mount_height_m,
-                                      sample_points(snapshot, corners)[rows].reshape(-1, 2),
-                                      np.repeat(TARGET_POINT_HEIGHT_FRAC * snapshot.height[rows], k),
-                                      np.repeat(rows, k), walls)
-        frac[rows] = 1.0 - blocked.reshape(-1, k).sum(axis=1) / k
+        blocked = blocked_sight_lines(self.origin, self.config.mount_height_m, points.reshape(-1, 2),
+                                      np.repeat(TARGET_POINT_HEIGHT_FRAC * height, k), np.repeat(rows, k), walls)
+        visible = 1.0 - blocked.reshape(-1, k).sum(axis=1) / k
+        if len(rows) == n:
+            return visible
+        frac = np.zeros(n)
+        frac[rows] = visible
         return frac
 
     def visible(self, snapshot: Snapshot) -> np.ndarray:
