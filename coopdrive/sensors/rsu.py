@@ -240,17 +240,18 @@ class RsuSensor:
         false = self._false_alarms(snapshot.time_s, rng)
         order = rng.permutation(len(rows) + (0 if false is None else len(false)))
         if false is None:  # nothing to join: compute the detections in their shuffled order directly
-            rows = rows[order]
+            rows = rows.take(order)
         d = len(rows)
         # The noise model in stacked form (each numpy call on tiny arrays costs more than
         # its arithmetic): the detected rows' truth in one (10, D) gather (rows _T_*),
         # their draws in one (11, D) gather (rows _D_*), each noise scaled by its sigma
         # in one multiply; every value is the same IEEE operation on the same operands as
         # the one-quantity-at-a-time model it replaced, so the output is bit for bit equal.
+        # (Gathers use take, numpy's fast path along one axis, a few times faster than [].)
         truth = np.concatenate((snapshot.length[None], snapshot.width[None], snapshot.height[None],
                                 snapshot.position.T, snapshot.heading[None], snapshot.velocity.T,
-                                p[None], ranges[None]))[:, rows]  # (10, D), rows _T_*
-        g = draws[_draw_index(n)[:, rows]]  # (11, D) in _DRAW order
+                                p[None], ranges[None])).take(rows, axis=1)  # (10, D), rows _T_*
+        g = draws.take(_draw_index(n).take(rows, axis=1))  # (11, D) in _DRAW order
         g *= self._draw_scale
         heading = truth[_T_HEADING]
         # the box's along and across unit vectors, (cos, sin) of heading and heading + pi/2,
@@ -281,9 +282,9 @@ class RsuSensor:
         score = truth[_T_SCORE]
         np.maximum(score, MIN_SCORE, out=score)
         np.minimum(score, 1.0, out=score)
-        classes = snapshot.classes[rows]
+        classes = snapshot.classes.take(rows)
         if uniform_hits[1].any():  # a confused class becomes one of the two other detected classes
-            classes = np.where(uniform_hits[1], _CONFUSED_AS[classes, confuse_pick[rows]], classes)
+            classes = np.where(uniform_hits[1], _CONFUSED_AS[classes, confuse_pick.take(rows)], classes)
         true = Detections(
             time_s=float(snapshot.time_s),
             position=truth[_T_POS:_T_POS + 2].T.copy(),  # (D, 2) C order, as every other (D, 2) array
@@ -291,7 +292,7 @@ class RsuSensor:
             velocity=truth[_T_VEL:_T_VEL + 2].T.copy(),
             length=size[0], width=size[1], height=size[2],
             classes=classes.astype(np.int8, copy=False), score=score,
-            truth_id=snapshot.ids[rows].astype(np.int64, copy=False),
+            truth_id=snapshot.ids.take(rows).astype(np.int64, copy=False),
         )
         return true if false is None else self._shuffle(self._concat(true, false), order)
 
@@ -328,6 +329,6 @@ class RsuSensor:
 
     @staticmethod
     def _shuffle(d: Detections, order: np.ndarray) -> Detections:
-        return Detections(d.time_s, *(getattr(d, f)[order] for f in
+        return Detections(d.time_s, *(getattr(d, f).take(order, axis=0) for f in
                                       ("position", "heading", "velocity", "length", "width",
                                        "height", "classes", "score", "truth_id")))
