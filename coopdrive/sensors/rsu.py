@@ -166,27 +166,33 @@ class RsuSensor:
 
     def _visible_fraction(self, snapshot: Snapshot, ranges: np.ndarray, corners: np.ndarray) -> np.ndarray:
         """:meth:`visible_fraction` given the snapshot's ranges and (N, 4, 2) box corners."""
-        frac = np.zeros(len(snapshot))
+        n = len(snapshot)
         rows = np.flatnonzero(self._coverage(snapshot, ranges))
         if len(rows) == 0:
-            return frac
+            return np.zeros(n)
         walls = self._static_sight
         if self.config.vehicles_occlude:  # the vehicle_walls() of this instant
             boxes = np.flatnonzero((snapshot.classes == ObjectClass.VEHICLE)
                                    & (snapshot.height >= self.config.occluding_vehicle_min_height_m))
-            walls = SightWalls.concat(walls, SightWalls.of_boxes(corners[boxes], snapshot.height[boxes], boxes,
-                                                                 self.origin))
+            walls = SightWalls.concat(walls, SightWalls.of_boxes(corners.take(boxes, axis=0),
+                                                                 snapshot.height.take(boxes), boxes, self.origin))
         k = N_SAMPLE_POINTS
         if len(walls) == 0:
+            frac = np.zeros(n)
             frac[rows] = 1.0
             return frac
+        points, height = sample_points(snapshot, corners), snapshot.height
+        if len(rows) < n:  # (a 360-degree sensor often covers every row: nothing to gather)
+            points, height = points.take(rows, axis=0), height.take(rows)
         # wall owners are Snapshot rows, and so are the rays' owners: a target's own
         # walls never block its sight lines
-        blocked = blocked_sight_lines(self.origin, self.config.mount_height_m,
-                                      sample_points(snapshot, corners)[rows].reshape(-1, 2),
-                                      np.repeat(TARGET_POINT_HEIGHT_FRAC * snapshot.height[rows], k),
-                                      np.repeat(rows, k), walls)
-        frac[rows] = 1.0 - blocked.reshape(-1, k).sum(axis=1) / k
+        blocked = blocked_sight_lines(self.origin, self.config.mount_height_m, points.reshape(-1, 2),
+                                      np.repeat(TARGET_POINT_HEIGHT_FRAC * height, k), np.repeat(rows, k), walls)
+        visible = 1.0 - blocked.reshape(-1, k).sum(axis=1) / k
+        if len(rows) == n:
+            return visible
+        frac = np.zeros(n)
+        frac[rows] = visible
         return frac
 
     def visible(self, snapshot: Snapshot) -> np.ndarray:
@@ -234,17 +240,18 @@ class RsuSensor:
         false = self._false_alarms(snapshot.time_s, rng)
         order = rng.permutation(len(rows) + (0 if false is None else len(false)))
         if false is None:  # nothing to join: compute the detections in their shuffled order directly
-            rows = rows[order]
+            rows = rows.take(order)
         d = len(rows)
         # The noise model in stacked form (each numpy call on tiny arrays costs more than
         # its arithmetic): the detected rows' truth in one (10, D) gather (rows _T_*),
         # their draws in one (11, D) gather (rows _D_*), each noise scaled by its sigma
         # in one multiply; every value is the same IEEE operation on the same operands as
         # the one-quantity-at-a-time model it replaced, so the output is bit for bit equal.
+        # (Gathers use take, numpy's fast path along one axis, a few times faster than [].)
         truth = np.concatenate((snapshot.length[None], snapshot.width[None], snapshot.height[None],
                                 snapshot.position.T, snapshot.heading[None], snapshot.velocity.T,
-                                p[None], ranges[None]))[:, rows]  # (10, D), rows _T_*
-        g = draws[_draw_index(n)[:, rows]]  # (11, D) in _DRAW order
+                                p[None], ranges[None])).take(rows, axis=1)  # (10, D), rows _T_*
+        g = draws.take(_draw_index(n).take(rows, axis=1))  # (11, D) in _DRAW order
         g *= self._draw_scale
         heading = truth[_T_HEADING]
         # the box's along and across unit vectors, (cos, sin) of heading and heading + pi/2,
@@ -275,9 +282,9 @@ class RsuSensor:
         score = truth[_T_SCORE]
         np.maximum(score, MIN_SCORE, out=score)
         np.minimum(score, 1.0, out=score)
-        classes = snapshot.classes[rows]
+        classes = snapshot.classes.take(rows)
         if uniform_hits[1].any():  # a confused class becomes one of the two other detected classes
-            classes = np.where(uniform_hits[1], _CONFUSED_AS[classes, confuse_pick[rows]], classes)
+            classes = np.where(uniform_hits[1], _CONFUSED_AS[classes, confuse_pick.take(rows)], classes)
         true = Detections(
             time_s=float(snapshot.time_s),
             position=truth[_T_POS:_T_POS + 2].T.copy(),  # (D, 2) C order, as every other (D, 2) array
@@ -285,7 +292,7 @@ class RsuSensor:
             velocity=truth[_T_VEL:_T_VEL + 2].T.copy(),
             length=size[0], width=size[1], height=size[2],
             classes=classes.astype(np.int8, copy=False), score=score,
-            truth_id=snapshot.ids[rows].astype(np.int64, copy=False),
+            truth_id=snapshot.ids.take(rows).astype(np.int64, copy=False),
         )
         return true if false is None else self._shuffle(self._concat(true, false), order)
 
@@ -322,6 +329,6 @@ class RsuSensor:
 
     @staticmethod
     def _shuffle(d: Detections, order: np.ndarray) -> Detections:
-        return Detections(d.time_s, *(getattr(d, f)[order] for f in
+        return Detections(d.time_s, *(getattr(d, f).take(order, axis=0) for f in
                                       ("position", "heading", "velocity", "length", "width",
                                        "height", "classes", "score", "truth_id")))
