@@ -22,6 +22,7 @@ seeded random values and on every malformed-input case).
 
 from __future__ import annotations
 
+import abc
 import functools
 import itertools
 from typing import Any, Callable
@@ -72,7 +73,7 @@ def _sized_prefix(node: Any) -> int | None:
     return (1 if node.ext else 0) + _field_bits(node.hi - node.lo + 1)
 
 
-class _Generated:
+class _Generated(abc.ABC):
     """Writes Python source with one function per composite node (SEQUENCE, SEQUENCE OF,
     CHOICE), leaves inlined where their value is read, and compiles it; subclasses say
     what a function does (:meth:`_define`). Shared by this checker and the generated
@@ -105,8 +106,9 @@ class _Generated:
         self.lines += self._define(name, node) + [""]
         return name
 
-    def _define(self, name: str, node: _Node) -> list[str]:  # pragma: no cover - interface
-        raise NotImplementedError
+    @abc.abstractmethod
+    def _define(self, name: str, node: _Node) -> list[str]:
+        """The source lines of function ``name`` for ``node``: ``def`` line and body."""
 
 
 class _Generator(_Generated):
