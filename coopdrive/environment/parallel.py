@@ -195,7 +195,7 @@ class CoopDriveEnv(ParallelEnv):
             rs.scan(self.snapshot, self.rng_sense)
         self._statuses = self._ego_statuses()
         self.progress = {n: self._statuses[i].progress_m for i, n in enumerate(self.ego_names)}
-        self._ahead: dict[int, np.ndarray] = {}  # ego index -> route points ahead at its progress
+        self._ahead: dict[int, tuple[float, np.ndarray]] = {}  # ego index -> (progress [m], route points ahead)
         self.motion = {n: [self._speed_heading(i)] for i, n in enumerate(self.ego_names)}
         # (this policy step's speed, the previous step's) per ego [m/s]: its ego status
         self.ego_speeds = {n: (ego_speed_mps(self.snapshot, self.snapshot.ego_rows[i]), None)
@@ -344,7 +344,6 @@ class CoopDriveEnv(ParallelEnv):
                 "ttc": max(0.0, 1.0 - ttc / rw.ttc_threshold_s),
             }
             self.progress[name] = status.progress_m
-            self._ahead.pop(i, None)
             terms_of[name] = terms
             rewards[name] = rw.weighted(terms)
             terminations[name] = ego_done(status)
@@ -377,14 +376,15 @@ class CoopDriveEnv(ParallelEnv):
     def _route_ahead(self, i: int) -> np.ndarray:
         """(AHEAD_POINTS, 2) world points every ROUTE_SPACING_M along ego i's route from its
         current arc length (clamped to the route): its intent for the RSUs, its route for
-        its context. Sampled once per step, on the first read."""
-        pts = self._ahead.get(i)
-        if pts is None:
+        its context. Sampled once per progress value: the RSU observation and the ego's
+        context of a step share one sampling."""
+        s0 = self.progress[self.ego_names[i]]
+        cached = self._ahead.get(i)
+        if cached is None or cached[0] != s0:
             route = self.world.route(i)
-            s0 = self.progress[self.ego_names[i]]
             pts, _ = route.pose_at(np.clip(s0 + ROUTE_SPACING_M * np.arange(AHEAD_POINTS), 0.0, route.length))
-            self._ahead[i] = pts
-        return pts
+            cached = self._ahead[i] = (s0, pts)
+        return cached[1]
 
     def _info(self, agent: str, terms: dict[str, float], sent: int) -> dict[str, Any]:
         """Per-agent info; the same keys at reset and every step (TorchRL drops keys that

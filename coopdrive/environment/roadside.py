@@ -156,6 +156,3 @@ class Roadside:
             for i in result.items:
                 self.last_sent[int(offered["track_id"][order[i]])] = now_s
         return result
-
-
-
