@@ -31,7 +31,8 @@ import time
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-from coopdrive.eval import evaluate, paired_flags  # noqa: E402
+from coopdrive.eval import evaluate  # noqa: E402
+from coopdrive.stats import paired_flags  # noqa: E402
 from coopdrive.eval_cli import format_table  # noqa: E402
 from coopdrive.expert_world import evaluate_expert_world  # noqa: E402
 

@@ -27,7 +27,7 @@ from coopdrive.config import ConfigError, preset_names, preset_summary, read_tom
 # Modules that contribute sub-commands, in the order --help lists them.
 COMMAND_MODULES = (
     "coopdrive.cli", "coopdrive.demo", "coopdrive.eval_cli", "coopdrive.train_cli", "coopdrive.data.cli",
-    "coopdrive.v2x.cli",
+    "coopdrive.v2x.cli", "coopdrive.sweep.cli",
 )
 EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE: what a shell reports for a reader that closed the pipe
 
@@ -105,6 +105,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         parser = build_parser()
         args = parser.parse_args(argv)
+        args.argv = list(sys.argv[1:] if argv is None else argv)  # the command as typed, for reports
         if not getattr(args, "func", None):
             parser.print_help()
             return EXIT_BAD_INPUT

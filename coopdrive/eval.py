@@ -17,7 +17,12 @@ per-episode records. Conventions, named in every summary (``conventions``):
 - min TTC: the smallest constant-velocity time to collision [s] (coopdrive.metrics.rewards),
   capped at its 5 s horizon;
 - bytes/s: SDSM + MAP bytes each RSU put on the air per second of episode (UPER,
-  MessageFrame included, no security envelope);
+  MessageFrame included, no security envelope), the same messages in JSON (X.697
+  JER), and the bytes each ego received per second;
+- delivered in time: of the road users that came onto an ego's path (within 3 m of its
+  route, at most 30 m ahead) while hidden from its camera, the share its V2X inbox held
+  1 to 5 s before, and the age of that information (:mod:`coopdrive.metrics.delivery`);
+  pooled over egos and episodes (delivered / hidden), with an episode bootstrap interval;
 - intervals: 95 %; the Wilson score interval for rates (shares of episodes), a seeded
   percentile bootstrap for means. Both stay inside the metric's range (a rate in
   [0, 1]; a bootstrap mean between the smallest and largest episode value, so route
@@ -27,87 +32,40 @@ per-episode records. Conventions, named in every summary (``conventions``):
 from __future__ import annotations
 
 import math
-import statistics
 from typing import Callable, Sequence
 
 import numpy as np
 
 from coopdrive.conventions import STEP_DT_S
 from coopdrive.environment.parallel import CoopDriveEnv
+from coopdrive.eval_delivery import DeliveryProbe
 from coopdrive.metrics.outcome import FLAGS, EgoOutcome
 from coopdrive.metrics.rewards import TTC_HORIZON_S
 from coopdrive.policies.team import PolicyTeam
 from coopdrive.sim.ego import ARRIVED_MARGIN_M
+from coopdrive.stats import BOOTSTRAP_RESAMPLES, BOOTSTRAP_SEED, CONFIDENCE, bootstrap_interval, ratio_interval, wilson
 
-CONFIDENCE = 0.95  # [1] level of every interval
-BOOTSTRAP_RESAMPLES = 2000  # resamples per bootstrap interval: each end varies by ~0.06 standard errors
-BOOTSTRAP_SEED = 0  # seed of the resampling: the same records give the same interval
 JERK_LIMIT = 8.37  # [m/s^3] NAVSIM comfort bound on |jerk|
 LAT_ACCEL_LIMIT = 4.89  # [m/s^2] NAVSIM comfort bound on |lateral acceleration|
 RATES = FLAGS  # the share of episodes with each outcome flag
 MEANS = ("route_completion", "progress_m", "time_s", "mean_speed_mps", "jerk", "lateral_accel",
          "comfort_violation", "min_ttc_s", "hidden_share")
+# what reached the egos (coopdrive.metrics.delivery): counts, summed over an episode's egos
+DELIVERY_COUNTS = ("conflicts", "hidden_conflicts", "hidden_delivered", "info_age_sum_s")
 CONVENTIONS = {
     "unit": "episode (multi-ego: any ego for rates, mean over egos otherwise)",
     "route_completion": f"(s_end - s_start) / (route_length - {ARRIVED_MARGIN_M:g} m - s_start), clipped to [0, 1]; 1 once arrived",
     "comfort": f"mean |jerk| m/s^3 and |a_lat| m/s^2 per step; violation = share of steps over {JERK_LIMIT} / {LAT_ACCEL_LIMIT}",
     "min_ttc_s": f"constant-velocity TTC, capped at {TTC_HORIZON_S:g} s",
     "bytes_per_s": "SDSM + MAP UPER bytes on the air per RSU per second, MessageFrame included, no security envelope",
+    "json_bytes_per_s": "the same messages in JSON (X.697 JER, compact), per RSU per second",
+    "received_bytes_per_s": "UPER bytes delivered to each ego per second of its episode",
+    "delivered_share": "road users coming onto the ego's path (<= 3 m from its route, <= 30 m ahead) unseen by its "
+                       "camera 1-5 s before, that its inbox held then; pooled: sum delivered / sum hidden",
+    "info_age_s": "age of a delivered user's newest object at the last of those steps the inbox held it",
     "interval": f"95 %: Wilson score for rates, percentile bootstrap for means "
                 f"({BOOTSTRAP_RESAMPLES} resamples, seed {BOOTSTRAP_SEED}); both stay inside the metric's range",
 }
-
-
-def wilson(k: int, n: int, confidence: float = CONFIDENCE) -> tuple[float, float]:
-    """Wilson score interval of a rate k/n (both ends in [0, 1]); (0, 1) when n = 0."""
-    if n == 0:
-        return 0.0, 1.0
-    z = statistics.NormalDist().inv_cdf(0.5 + confidence / 2)
-    p = k / n
-    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    # at k = 0 (k = n) the end is 0 (1) exactly; rounding alone would leave 1e-17 there
-    return (0.0 if k == 0 else max(0.0, centre - half)), (1.0 if k == n else min(1.0, centre + half))
-
-
-def paired_flags(a: list[dict], b: list[dict], key: str = "collision") -> dict:
-    """Two runs on the same seeds compared episode by episode (common random numbers):
-    how many seeds raised flag ``key`` in ``a`` only and in ``b`` only, and the exact
-    two-sided McNemar p-value of that split (the binomial test of the discordant seeds
-    against 1/2). Seeds present in only one run are left out."""
-    by_seed = {r["seed"]: bool(r[key]) for r in b}
-    pairs = [(bool(r[key]), by_seed[r["seed"]]) for r in a if r["seed"] in by_seed]
-    only_a = sum(1 for x, y in pairs if x and not y)
-    only_b = sum(1 for x, y in pairs if y and not x)
-    n = only_a + only_b
-    tail = sum(math.comb(n, i) for i in range(min(only_a, only_b) + 1)) / 2 ** n if n else 0.5
-    return {"flag": key, "seeds": len(pairs), "only_a": only_a, "only_b": only_b, "p_value": min(1.0, 2 * tail)}
-
-
-def bootstrap_interval(x: Sequence[float], confidence: float = CONFIDENCE, resamples: int = BOOTSTRAP_RESAMPLES,
-                       seed: int = BOOTSTRAP_SEED) -> tuple[float, float, float]:
-    """(mean, low, high): the percentile bootstrap interval of the mean of ``x``.
-
-    Each resample's mean lies between ``min(x)`` and ``max(x)``, so the interval never
-    leaves the range the values can take. The draws come from a generator seeded with
-    ``seed``: the same values give the same interval. One sample, or all samples
-    equal, give the mean itself; no samples give NaN.
-    """
-    a = np.asarray(x, dtype=np.float64)
-    if a.size == 0:
-        return math.nan, math.nan, math.nan
-    m = float(a.mean())
-    if a.size < 2 or float(a.min()) == float(a.max()):
-        return m, m, m
-    rng = np.random.default_rng(seed)
-    means = np.empty(resamples)
-    chunk = max(1, 2**20 // a.size)  # resamples per draw: about a million indices at a time
-    for start in range(0, resamples, chunk):
-        stop = min(start + chunk, resamples)
-        means[start:stop] = a[rng.integers(0, a.size, size=(stop - start, a.size))].mean(axis=1)
-    low, high = np.quantile(means, [(1 - confidence) / 2, (1 + confidence) / 2])
-    # the resample means are means of values in [min, max]; clip only float rounding
-    return m, float(max(low, a.min())), float(min(high, a.max()))
 
 
 def summarize(records: list[dict], rsu_names: Sequence[str], means: Sequence[str] = MEANS) -> dict:
@@ -121,10 +79,18 @@ def summarize(records: list[dict], rsu_names: Sequence[str], means: Sequence[str
     for key in means:
         m, lo, hi = bootstrap_interval([r[key] for r in records])
         out[key] = {"mean": m, "low": lo, "high": hi}
-    out["bytes_per_s"] = {}
-    for name in rsu_names:
-        m, lo, hi = bootstrap_interval([r["bytes_per_s"][name] for r in records])
-        out["bytes_per_s"][name] = {"mean": m, "low": lo, "high": hi}
+    for column in ("bytes_per_s", "json_bytes_per_s"):  # per RSU (none in the expert's bare world)
+        out[column] = {}
+        for name in rsu_names:
+            m, lo, hi = bootstrap_interval([r[column][name] for r in records])
+            out[column][name] = {"mean": m, "low": lo, "high": hi}
+    if records and "hidden_conflicts" in records[0]:  # (the bare world has no radio to deliver with)
+        m, lo, hi = bootstrap_interval([r["received_bytes_per_s"] for r in records])
+        out["received_bytes_per_s"] = {"mean": m, "low": lo, "high": hi}
+        for key, num, den in (("delivered_share", "hidden_delivered", "hidden_conflicts"),
+                              ("info_age_s", "info_age_sum_s", "hidden_delivered")):
+            m, lo, hi = ratio_interval([r[num] for r in records], [r[den] for r in records])
+            out[key] = {"mean": m, "low": lo, "high": hi, "of": int(sum(r[den] for r in records))}
     out["interval"] = {"confidence": CONFIDENCE, "rates": "wilson", "means": "bootstrap-percentile",
                        "resamples": BOOTSTRAP_RESAMPLES, "seed": BOOTSTRAP_SEED}
     return out
@@ -144,6 +110,7 @@ class _EgoTally:
         self.jerk = self.lat = self.violations = 0.0
         self.min_ttc = TTC_HORIZON_S
         self.hidden = self.near_steps = 0
+        self.received = 0  # [B] V2X bytes delivered to the ego
 
     def update(self, info: dict, ttc: float) -> None:
         t = _terms(info)
@@ -154,6 +121,7 @@ class _EgoTally:
         self.violations += float(t["jerk"] > JERK_LIMIT or t["lateral_accel"] > LAT_ACCEL_LIMIT)
         self.min_ttc = min(self.min_ttc, ttc)
         self.hidden += int(info["hidden"] > 0)
+        self.received += int(info["bytes_received"])
 
     def record(self) -> dict:
         outcome = self.outcome.record()
@@ -162,7 +130,8 @@ class _EgoTally:
         return {**outcome, "time_s": time_s,
                 "mean_speed_mps": outcome["progress_m"] / max(time_s, STEP_DT_S), "jerk": self.jerk / steps,
                 "lateral_accel": self.lat / steps, "comfort_violation": self.violations / steps,
-                "min_ttc_s": self.min_ttc, "hidden_share": self.hidden / steps}
+                "min_ttc_s": self.min_ttc, "hidden_share": self.hidden / steps,
+                "received_bytes_per_s": self.received / max(time_s, STEP_DT_S)}
 
 
 def frame_of(env: CoopDriveEnv, obs: dict) -> np.ndarray:
@@ -193,6 +162,8 @@ def run_episode(team: PolicyTeam, seed: int, on_step: Callable[[CoopDriveEnv, di
     env = team.env
     obs, infos = team.reset(seed)
     tally = {a: _EgoTally(infos[a]["progress_m"], infos[a]["route_length_m"]) for a in env.ego_names}
+    probe = DeliveryProbe(env)
+    probe.after_reset()
     sent = dict.fromkeys(env.rsu_names, 0)
     steps = 0
     if on_step is not None:
@@ -205,16 +176,20 @@ def run_episode(team: PolicyTeam, seed: int, on_step: Callable[[CoopDriveEnv, di
                 tally[a].update(info, info["ttc_s"])
             elif a in sent:
                 sent[a] += int(info["bytes_sent"])
+        probe.after_step([a for a in infos if a in tally])
         if on_step is not None:
             on_step(env, obs)
-    per_ego = {a: t.record() for a, t in tally.items()}
+    per_ego = {a: {**t.record(), **probe.ego_record(a)} for a, t in tally.items()}
     rec: dict = {"seed": int(seed), "steps": steps}
     for key in RATES:
         rec[key] = any(r[key] for r in per_ego.values())
-    for key in MEANS:
+    for key in MEANS + ("received_bytes_per_s",):
         rec[key] = float(np.mean([r[key] for r in per_ego.values()]))
+    for key in DELIVERY_COUNTS:
+        rec[key] = sum(r[key] for r in per_ego.values())
     duration = max(steps, 1) * STEP_DT_S
     rec["bytes_per_s"] = {n: sent[n] / duration for n in env.rsu_names}
+    rec["json_bytes_per_s"] = {n: b / duration for n, b in probe.json_bytes_sent().items()}
     rec["egos"] = per_ego
     return rec
 

@@ -20,11 +20,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 
 from coopdrive.cli_args import AGENT_HELP, SCENARIO_HELP, ArgumentValueError, expected, integer, scenario
 
 COLUMNS = ("ego", "rsu", "collision %", "at-fault %", "arrived %", "route compl.", "progress m", "jerk", "a_lat",
-           "min TTC s", "B/s per RSU")
+           "min TTC s", "B/s per RSU (JSON)", "hidden delivered %", "info age s")
 
 
 def add_commands(subparsers: argparse._SubParsersAction) -> None:
@@ -132,6 +133,12 @@ def _rate(x: dict) -> str:
     return f"{100 * x['rate']:.1f} [{100 * x['low']:.1f}, {100 * x['high']:.1f}]"
 
 
+def _share(x: dict) -> str:
+    if math.isnan(x["mean"]):
+        return "-"
+    return f"{100 * x['mean']:.0f} [{100 * x['low']:.0f}, {100 * x['high']:.0f}]"
+
+
 def _mean(x: dict, digits: int = 2) -> str:
     return f"{x['mean']:.{digits}f} [{x['low']:.{digits}f}, {x['high']:.{digits}f}]"
 
@@ -142,10 +149,13 @@ def format_table(rows: list[dict]) -> str:
 
     body = []
     for r in rows:
-        bps = " ".join(f"{n}:{v['mean']:.0f}" for n, v in r["bytes_per_s"].items()) or "-"
+        bps = " ".join(f"{n}:{v['mean']:.0f} ({r['json_bytes_per_s'][n]['mean']:.0f})"
+                       for n, v in r["bytes_per_s"].items()) or "-"
+        share, age = r["delivered_share"], r["info_age_s"]
         body.append((r["ego"], r["rsu"], _rate(r["collision"]), _rate(r["at_fault"]), _rate(r["arrived"]),
                      _mean(r["route_completion"]), _mean(r["progress_m"], 1), _mean(r["jerk"]),
-                     _mean(r["lateral_accel"]), _mean(r["min_ttc_s"]), bps))
+                     _mean(r["lateral_accel"]), _mean(r["min_ttc_s"]), bps,
+                     f"{_share(share)} of {share['of']}", "-" if math.isnan(age["mean"]) else _mean(age)))
     widths = [max(len(c), *(len(b[i]) for b in body)) for i, c in enumerate(COLUMNS)]
     line = lambda cells: "  ".join(f"{c:<{w}}" for c, w in zip(cells, widths))  # noqa: E731
     first = rows[0]

@@ -33,7 +33,7 @@ import torch
 
 from coopdrive.conventions import PLAN_DT_S, PLAN_STEPS
 from coopdrive.data import LogDataset
-from coopdrive.eval import bootstrap_interval, wilson
+from coopdrive.stats import bootstrap_interval, wilson
 from coopdrive.metrics import pdms as P
 from coopdrive.metrics import planning as M
 from coopdrive.metrics.pdms_scene import Scene, agent_timeline
@@ -274,6 +274,21 @@ def _headline_values(runs: list[dict]) -> dict[str, list[float]]:
     return {k: [h[k] for h in heads] for k in heads[0]}
 
 
+def open_loop_planner(name: str, checkpoint: str | None = None, steps: int = SAMPLE_STEPS,
+                      device: str = "cpu") -> tuple[Planner, dict[str, Any]]:
+    """A built-in planner by name (:data:`BUILT_IN`) and the ``LogDataset`` options it
+    reads its rows with: a checkpoint's own inputs (its MAP and odometry options, the V2X
+    objects or not, its frozen backbone's features, computed once per log)."""
+    if name not in CHECKPOINT_PLANNERS:
+        return PLANNERS[name], {}
+    planner, model = checkpoint_planner(checkpoint, steps=steps, device=device)
+    options = {"use_map": bool(model.cfg.use_map), "ego_status": bool(model.cfg.ego_status),
+               "features": model.context.visual.backbone}
+    if not CHECKPOINT_PLANNERS[name]:
+        options["v2x"] = False
+    return planner, options
+
+
 # --------------------------------------------------------------------------- the command
 TABLE_COLUMNS = ("ego", "L2 1s", "2s", "3s", "avg", "L2 1s", "2s", "3s", "avg", "col% 1s", "2s", "3s",
                  "PDMS", "NC", "DAC", "EP", "TTC", "C")
@@ -340,17 +355,7 @@ def run_open_loop(args) -> int:
     kwargs = dataset_kwargs(args)
     rows = []
     for name in names:
-        options: dict[str, Any] = {}
-        if name in CHECKPOINT_PLANNERS:
-            planner, model = checkpoint_planner(args.checkpoint, steps=args.sample_steps, device=args.device)
-            # the planner's own inputs: its MAP and odometry options, the V2X objects or not,
-            # and its frozen backbone's cached features (computed once per log)
-            options = {"use_map": bool(model.cfg.use_map), "ego_status": bool(model.cfg.ego_status),
-                       "features": model.context.visual.backbone}
-            if not CHECKPOINT_PLANNERS[name]:
-                options["v2x"] = False
-        else:
-            planner = PLANNERS[name]
+        planner, options = open_loop_planner(name, args.checkpoint, args.sample_steps, args.device)
         dataset = LogDataset(args.log, split=args.split, **options, **kwargs)
         if len(dataset) == 0:
             raise ArgumentValueError("--split", f"the {args.split!r} split of {args.log} has no rows "

@@ -29,7 +29,7 @@ CONFIG = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["importlin
 # Lowest first, as in pyproject.toml.
 LAYERS_LOWEST_FIRST = [
     {"coopdrive.geometry", "coopdrive.config", "coopdrive.cli_args", "coopdrive.layout", "coopdrive.version",
-     "coopdrive.conventions", "coopdrive.planner_inputs"},
+     "coopdrive.conventions", "coopdrive.planner_inputs", "coopdrive.stats"},
     {"coopdrive.sim"},
     {"coopdrive.sensors"},
     {"coopdrive.tracking"},
@@ -39,8 +39,8 @@ LAYERS_LOWEST_FIRST = [
     {"coopdrive.policies"},
     {"coopdrive.data"},
     {"coopdrive.cli", "coopdrive.demo", "coopdrive.demo_gif", "coopdrive.eval", "coopdrive.eval_cli",
-     "coopdrive.eval_open_loop", "coopdrive.expert_world", "coopdrive.recipes", "coopdrive.training",
-     "coopdrive.train_cli"},
+     "coopdrive.eval_delivery", "coopdrive.eval_open_loop", "coopdrive.expert_world", "coopdrive.recipes",
+     "coopdrive.sweep", "coopdrive.training", "coopdrive.train_cli"},
 ]
 
 

@@ -45,6 +45,7 @@ class Roadside:
         self.slots = np.full(MAX_TRACKS, -1, dtype=np.int64)  # track id in each slot, -1 empty
         self.last_sent: dict[int, float] = {}  # track id -> time [s] it was last in an SDSM
         self.ego_bsm: dict[str, tuple[float, Bsm, np.ndarray]] = {}  # ego -> (arrival [s], BSM, world xy)
+        self.last_frame: bytes | None = None  # the SDSM frame the last send() put on the air, if any
 
     def reset(self, occluders: tuple[Occluder, ...]) -> None:
         self.sensor = RsuSensor(self.config, occluders)
@@ -53,6 +54,7 @@ class Roadside:
         self.slots[:] = -1
         self.last_sent.clear()
         self.ego_bsm.clear()
+        self.last_frame = None
         self.writer.msg_count = 0
 
     # ------------------------------------------------------------------ perception
@@ -145,6 +147,7 @@ class Roadside:
         ordering, SDSM objects), the one a log replay takes, so replaying a log with its
         own settings gives back the tokens the ego saw online.
         """
+        self.last_frame = None
         if not channel.due(now_s, self.name):
             return None
         t = self.confirmed()
@@ -153,6 +156,7 @@ class Roadside:
         offered = track_list(t, self.index, now_s, self.track_priorities(t, priorities))
         result, order = send_tracks(channel, self.name, self.writer, offered, now_s, self.position, receivers)
         if result is not None and result.status == "sent":  # (the packer advanced the message counter)
+            self.last_frame = result.frame
             for i in result.items:
                 self.last_sent[int(offered["track_id"][order[i]])] = now_s
         return result

@@ -1,0 +1,259 @@
+"""A sweep's outputs: ``report.md``, ``cells.csv``, ``paired.csv`` and PNG figures.
+
+:func:`write_report` takes the analysed sweep (the dict :func:`coopdrive.sweep.cli`
+builds: the command, seeds, cells' summaries, paired comparisons, Pareto fronts) and
+writes, into the sweep folder:
+
+- ``report.md``: the exact command, the seeds, the wall time, per scenario a table of
+  every cell (95 % intervals), the paired comparisons, per-ego tables in multi-ego
+  scenarios, the figures, and each cell's overrides;
+- ``cells.csv`` (one row per cell) and ``paired.csv`` (one row per comparison);
+- budget sweeps: ``budget_<scenario>.png``, collision rate and the share of hidden
+  conflicting road users delivered in time against the bytes on the air, one line per
+  RSU policy with its intervals and the Pareto front;
+- robustness sweeps: ``robustness_<scenario>.png``, collision rate and delivered share
+  against each axis's level, and with a log and checkpoint the open-loop table.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+from coopdrive.data.atomic import atomic_write_text
+from coopdrive.sweep.cells import AXES, SILENT_RSU
+
+CSV_COLUMNS = ("scenario", "ego", "rsu", "axis", "value", "episodes", "collision", "at_fault", "arrived",
+               "route_completion", "progress_m", "min_ttc_s", "air_bytes_per_s", "air_json_bytes_per_s",
+               "received_bytes_per_s", "delivered_share", "info_age_s")
+RATE_KEYS = ("collision", "at_fault", "arrived")
+
+
+def _ci(x: dict, scale: float = 1.0, digits: int = 1) -> str:
+    v = x.get("rate", x.get("mean"))
+    if v is None or math.isnan(v):
+        return "-"
+    return f"{scale * v:.{digits}f} [{scale * x['low']:.{digits}f}, {scale * x['high']:.{digits}f}]"
+
+
+def _csv_row(s: dict, pareto: set[str]) -> dict:
+    row = {k: s[k] for k in ("scenario", "ego", "rsu", "axis", "value", "episodes")}
+    for key in CSV_COLUMNS[6:]:
+        x = s[key]
+        row[key] = x.get("rate", x.get("mean"))
+        row[f"{key}_low"], row[f"{key}_high"] = x["low"], x["high"]
+    row["delivered_of"] = s["delivered_share"]["of"]
+    row["pareto"] = s["key"] in pareto
+    row["key"] = s["key"]
+    return row
+
+
+def _write_csv(path: Path, rows: list[dict]) -> None:
+    import io
+
+    buf = io.StringIO()
+    if rows:
+        w = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
+        w.writeheader()
+        w.writerows(rows)
+    atomic_write_text(path, buf.getvalue())
+
+
+def _paired_csv_rows(paired: list[dict]) -> list[dict]:
+    out = []
+    for p in paired:
+        row = {k: p[k] for k in ("scenario", "ego", "axis", "value", "a", "b")}
+        for flag in ("collision", "at_fault"):
+            row[f"{flag}_only_a"], row[f"{flag}_only_b"] = p[flag]["only_a"], p[flag]["only_b"]
+            row[f"{flag}_mcnemar_p"] = p[flag]["p_value"]
+        for key in ("route_completion", "progress_m", "min_ttc_s"):
+            d = p[key]
+            row[f"{key}_diff"], row[f"{key}_low"], row[f"{key}_high"] = d["mean"], d["low"], d["high"]
+        row["seeds"] = p["collision"]["seeds"]
+        out.append(row)
+    return out
+
+
+def _condition(s: dict) -> str:
+    if s["axis"] == "budget":
+        return "-" if s["rsu"] == SILENT_RSU else f"{s['value']:g} B/s"
+    return f"{s['axis']} {s['value']:g}"
+
+
+def _cell_table(summaries: list[dict], pareto: set[str]) -> list[str]:
+    head = ("RSU policy", "condition", "collision %", "at-fault %", "route compl.", "progress m", "min TTC s",
+            "on air B/s (UPER)", "JSON B/s", "rx B/s per ego", "hidden delivered %", "info age s", "front")
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for s in summaries:
+        d = s["delivered_share"]
+        lines.append("| " + " | ".join((
+            s["rsu"], _condition(s), _ci(s["collision"], 100), _ci(s["at_fault"], 100),
+            _ci(s["route_completion"], digits=3), _ci(s["progress_m"]), _ci(s["min_ttc_s"], digits=2),
+            _ci(s["air_bytes_per_s"], digits=0), f"{s['air_json_bytes_per_s']['mean']:.0f}",
+            f"{s['received_bytes_per_s']['mean']:.0f}", f"{_ci(d, 100, 0)} of {d['of']}",
+            _ci(s["info_age_s"], digits=2), "yes" if s["key"] in pareto else "")) + " |")
+    return lines
+
+
+def _paired_table(rows: list[dict]) -> list[str]:
+    head = ("condition", "A", "B", "collisions A only / B only", "McNemar p", "route compl. A-B", "progress m A-B",
+            "min TTC s A-B")
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for p in rows:
+        c = p["collision"]
+        cond = f"{p['value']:g} B/s" if p["axis"] == "budget" else f"{p['axis']} {p['value']:g}"
+        lines.append("| " + " | ".join((
+            cond, p["a"], p["b"], f"{c['only_a']} / {c['only_b']}", f"{c['p_value']:.3f}",
+            _ci(p["route_completion"], digits=3), _ci(p["progress_m"]), _ci(p["min_ttc_s"], digits=2))) + " |")
+    return lines
+
+
+def _per_ego_table(summaries: list[dict]) -> list[str]:
+    head = ("RSU policy", "condition", "ego", "collision %", "route compl.", "rx B/s", "hidden delivered %")
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for s in summaries:
+        for ego, e in s.get("per_ego", {}).items():
+            d = e["delivered_share"]
+            lines.append("| " + " | ".join((
+                s["rsu"], _condition(s), ego, _ci(e["collision"], 100), _ci(e["route_completion"], digits=3),
+                f"{e['received_bytes_per_s']['mean']:.0f}", f"{_ci(d, 100, 0)} of {d['of']}")) + " |")
+    return lines
+
+
+def _errorbar(ax, xs, ys, los, his, **kw):
+    ax.errorbar(xs, ys, yerr=[[y - lo for y, lo in zip(ys, los)], [hi - y for y, hi in zip(ys, his)]],
+                capsize=3, marker="o", **kw)
+
+
+def budget_figure(path: Path, scenario: str, summaries: list[dict], pareto: set[str]) -> None:
+    """Collision % and hidden-delivered % against the bytes on the air, per RSU policy."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    policies = sorted({s["rsu"] for s in summaries})
+    for rsu in policies:
+        pts = sorted((s for s in summaries if s["rsu"] == rsu), key=lambda s: s["air_bytes_per_s"]["mean"])
+        xs = [s["air_bytes_per_s"]["mean"] for s in pts]
+        for ax, key in zip(axes, ("collision", "delivered_share")):
+            vals = [(100 * s[key].get("rate", s[key].get("mean")), 100 * s[key]["low"], 100 * s[key]["high"])
+                    for s in pts]
+            ok = [i for i, v in enumerate(vals) if not math.isnan(v[0])]
+            if not ok:
+                continue
+            _errorbar(ax, [xs[i] for i in ok], *zip(*[vals[i] for i in ok]), label=rsu,
+                      linestyle="--" if rsu == SILENT_RSU else "-")
+            if key == "collision" and rsu != SILENT_RSU:
+                for i in ok:
+                    ax.annotate(f"{pts[i]['value']:g}", (xs[i], vals[i][0]), textcoords="offset points",
+                                xytext=(3, 4), fontsize=7, color="grey")
+    front = sorted((s for s in summaries if s["key"] in pareto), key=lambda s: s["air_bytes_per_s"]["mean"])
+    if front:
+        axes[0].step([s["air_bytes_per_s"]["mean"] for s in front], [100 * s["collision"]["rate"] for s in front],
+                     where="post", color="black", alpha=0.35, linewidth=4, label="Pareto front", zorder=0)
+    axes[0].set_ylabel("episodes with a collision [%]")
+    axes[1].set_ylabel("hidden conflicting users delivered in time [%]")
+    for ax in axes:
+        ax.set_xlabel("bytes/s on the air, all RSUs (UPER)")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    n = summaries[0]["episodes"]
+    fig.suptitle(f"{scenario}, ego {summaries[0]['ego']}: {n} episodes per cell, same seeds; 95 % intervals "
+                 "(budget in B/s by each point)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def robustness_figure(path: Path, scenario: str, summaries: list[dict]) -> None:
+    """Collision % (top) and hidden-delivered % (bottom) against each axis's level."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    axes_names = [a for a in AXES if any(s["axis"] == a for s in summaries)]
+    fig, grid = plt.subplots(2, len(axes_names), figsize=(3.2 * len(axes_names), 5.6), squeeze=False)
+    for j, axis in enumerate(axes_names):
+        for rsu in sorted({s["rsu"] for s in summaries}):
+            pts = sorted((s for s in summaries if s["axis"] == axis and s["rsu"] == rsu), key=lambda s: s["value"])
+            for i, key in enumerate(("collision", "delivered_share")):
+                vals = [(s["value"], 100 * s[key].get("rate", s[key].get("mean")), 100 * s[key]["low"],
+                         100 * s[key]["high"]) for s in pts]
+                vals = [v for v in vals if not math.isnan(v[1])]
+                if vals:
+                    _errorbar(grid[i][j], *zip(*vals), label=rsu)
+        grid[0][j].set_title(f"{axis} [{AXES[axis].unit}]", fontsize=9)
+        grid[1][j].set_xlabel(AXES[axis].unit)
+        for i in range(2):
+            grid[i][j].grid(alpha=0.3)
+    grid[0][0].set_ylabel("collision [%]")
+    grid[1][0].set_ylabel("hidden delivered in time [%]")
+    grid[0][0].legend(fontsize=7)
+    fig.suptitle(f"{scenario}, ego {summaries[0]['ego']}: {summaries[0]['episodes']} episodes per cell, "
+                 "same seeds; 95 % intervals", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def write_report(folder: Path, doc: dict) -> list[Path]:
+    """Write the report, CSVs and figures of the analysed sweep ``doc``; their paths."""
+    folder = Path(folder)
+    written = []
+    summaries, paired = doc["cells"], doc["paired"]
+    pareto = {k for keys in doc.get("pareto", {}).values() for k in keys}
+    _write_csv(folder / "cells.csv", [_csv_row(s, pareto) for s in summaries])
+    _write_csv(folder / "paired.csv", _paired_csv_rows(paired))
+    written += [folder / "cells.csv", folder / "paired.csv"]
+    seeds = doc["seeds"]
+    lines = [f"# coopdrive sweep {doc['kind']}", "",
+             f"    {doc['command_line']}", "",
+             f"- seeds {seeds[0]}..{seeds[-1]} ({len(seeds)} episodes per cell), the same for every cell of a "
+             "scenario (common random numbers)",
+             f"- {len(summaries)} cells; {doc['run']['episodes_run']} episodes run by this command, "
+             f"{doc['run']['episodes_on_disk']} found on disk; wall time {doc['run']['wall_s']:.0f} s "
+             f"with {doc['workers']} worker(s)",
+             f"- budget scope: {doc.get('scope', '-')}; reference policy of the paired comparisons: {doc['reference']}",
+             "- intervals: 95 %; Wilson score for rates, seeded percentile bootstrap for means, episode bootstrap "
+             "for pooled shares; paired: exact McNemar on the discordant seeds, paired bootstrap of the per-seed "
+             "difference", ""]
+    for scenario in doc["scenarios"]:
+        rows = [s for s in summaries if s["scenario"] == scenario]
+        lines += [f"## {scenario}", ""]
+        fig = folder / (f"budget_{scenario}.png" if doc["kind"] == "budgets" else f"robustness_{scenario}.png")
+        if doc["kind"] == "budgets":
+            budget_figure(fig, scenario, rows, pareto)
+        else:
+            robustness_figure(fig, scenario, rows)
+        written.append(fig)
+        lines += [f"![{scenario}]({fig.name})", ""]
+        lines += _cell_table(rows, pareto) + [""]
+        pr = [p for p in paired if p["scenario"] == scenario]
+        if pr:
+            lines += [f"Paired on the same seeds, A = {doc['reference']}:", ""] + _paired_table(pr) + [""]
+        if any("per_ego" in s for s in rows):
+            lines += ["Per ego:", ""] + _per_ego_table(rows) + [""]
+    if doc.get("open_loop"):
+        src = doc["open_loop"][0]["source"]
+        lines += ["## Open loop", "", f"`{src['checkpoint']}` on `{src['log']}` (split {src['split']}, "
+                  f"{src['steps']} Euler steps), the log's V2X replayed at each level; loss has no replay.", "",
+                  "| axis | level | samples | L2 avg m (UniAD) | L2 avg m (VAD) | collision 3 s % | PDMS |",
+                  "|---|---|---|---|---|---|---|"]
+        for r in doc["open_loop"]:
+            lines.append(f"| {r['axis']} | {r['value']:g} | {r['samples']} | {r['l2_uniad_avg']:.3f} | "
+                         f"{r['l2_vad_avg']:.3f} | {r['collision_3s']:.2f} | {r['pdms']:.3f} |")
+        lines.append("")
+    lines += ["## Cells", "", "Each cell is `coopdrive eval --scenario S --ego E --rsu R` with these `--set` overrides:", ""]
+    for s in summaries:
+        sets = " ".join(f"--set '{o}'" for o in s["overrides"]) or "(none)"
+        lines += [f"- `{s['key']}`: {sets}"]
+    lines += ["", "## Presets", ""]
+    for name, text in doc.get("presets", {}).items():
+        lines += [f"`{name}`:", "", "```toml", text.rstrip(), "```", ""]
+    atomic_write_text(folder / "report.md", "\n".join(lines) + "\n")
+    written.append(folder / "report.md")
+    return written
