@@ -8,9 +8,9 @@ writes, into the sweep folder:
   every cell (95 % intervals), the paired comparisons, per-ego tables in multi-ego
   scenarios, the figures, and each cell's overrides;
 - ``cells.csv`` (one row per cell) and ``paired.csv`` (one row per comparison);
-- budget sweeps: ``budget_<scenario>.png``, collision rate and the share of hidden
-  conflicting road users delivered in time against the bytes on the air, one line per
-  RSU policy with its intervals and the Pareto front;
+- budget sweeps: ``budget_<scenario>.png``, collision and at-fault rates and the share
+  of hidden road users on the ego's path delivered in time against the bytes on the
+  air, one line per RSU policy with its intervals, and the Pareto front;
 - robustness sweeps: ``robustness_<scenario>.png``, collision rate and delivered share
   against each axis's level, and with a log and checkpoint the open-loop table.
 """
@@ -83,14 +83,16 @@ def _condition(s: dict) -> str:
 
 def _cell_table(summaries: list[dict], pareto: set[str]) -> list[str]:
     head = ("RSU policy", "condition", "collision %", "at-fault %", "route compl.", "progress m", "min TTC s",
-            "on air B/s (UPER)", "JSON B/s", "rx B/s per ego", "hidden delivered %", "info age s", "front")
+            "on air B/s (UPER)", "per RSU", "JSON B/s", "rx B/s per ego", "hidden delivered %", "info age s", "front")
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for s in summaries:
         d = s["delivered_share"]
         lines.append("| " + " | ".join((
             s["rsu"], _condition(s), _ci(s["collision"], 100), _ci(s["at_fault"], 100),
             _ci(s["route_completion"], digits=3), _ci(s["progress_m"]), _ci(s["min_ttc_s"], digits=2),
-            _ci(s["air_bytes_per_s"], digits=0), f"{s['air_json_bytes_per_s']['mean']:.0f}",
+            _ci(s["air_bytes_per_s"], digits=0),
+            " ".join(f"{n}: {v['mean']:.0f}" for n, v in s["bytes_per_s"].items()),
+            f"{s['air_json_bytes_per_s']['mean']:.0f}",
             f"{s['received_bytes_per_s']['mean']:.0f}", f"{_ci(d, 100, 0)} of {d['of']}",
             _ci(s["info_age_s"], digits=2), "yes" if s["key"] in pareto else "")) + " |")
     return lines
@@ -122,49 +124,74 @@ def _per_ego_table(summaries: list[dict]) -> list[str]:
 
 
 def _errorbar(ax, xs, ys, los, his, **kw):
+    kw.setdefault("marker", "o")
     ax.errorbar(xs, ys, yerr=[[y - lo for y, lo in zip(ys, los)], [hi - y for y, hi in zip(ys, his)]],
-                capsize=3, marker="o", **kw)
+                capsize=3, **kw)
+
+
+PANELS = (("collision", "episodes with a collision [%]"), ("at_fault", "episodes with an at-fault collision [%]"),
+          ("delivered_share", "hidden users on the path delivered in time [%]"))
+MARKERS = "osD^vP*X"
+
+
+def _value(x: dict) -> float:
+    return x.get("rate", x.get("mean"))
+
+
+def _merged(points: list[dict]) -> list[tuple[float, list[dict]]]:
+    """Points of one policy by bytes on the air, those within 1 B/s merged: budgets the
+    policy does not fill (it had nothing more to send) give the same episodes."""
+    out: list[tuple[float, list[dict]]] = []
+    for s in sorted(points, key=lambda s: s["air_bytes_per_s"]["mean"]):
+        x = s["air_bytes_per_s"]["mean"]
+        if out and abs(out[-1][0] - x) < 1.0:
+            out[-1][1].append(s)
+        else:
+            out.append((x, [s]))
+    return out
 
 
 def budget_figure(path: Path, scenario: str, summaries: list[dict], pareto: set[str]) -> None:
-    """Collision % and hidden-delivered % against the bytes on the air, per RSU policy."""
+    """Collision %, at-fault % and hidden-delivered % against the bytes on the air, one
+    line per RSU policy (the silent policy as a band), the Pareto front on collisions."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
-    policies = sorted({s["rsu"] for s in summaries})
-    for rsu in policies:
-        pts = sorted((s for s in summaries if s["rsu"] == rsu), key=lambda s: s["air_bytes_per_s"]["mean"])
-        xs = [s["air_bytes_per_s"]["mean"] for s in pts]
-        for ax, key in zip(axes, ("collision", "delivered_share")):
-            vals = [(100 * s[key].get("rate", s[key].get("mean")), 100 * s[key]["low"], 100 * s[key]["high"])
-                    for s in pts]
-            ok = [i for i, v in enumerate(vals) if not math.isnan(v[0])]
-            if not ok:
+    fig, axes = plt.subplots(1, len(PANELS), figsize=(15, 4.4))
+    for s in (s for s in summaries if s["rsu"] == SILENT_RSU):  # sends nothing: a level across the plot
+        for ax, (key, _) in zip(axes[:2], PANELS[:2]):
+            ax.axhline(100 * s[key]["rate"], color="grey", linestyle="--", label=f"{SILENT_RSU} (0 B/s)")
+            ax.axhspan(100 * s[key]["low"], 100 * s[key]["high"], color="grey", alpha=0.12)
+    policies = sorted({s["rsu"] for s in summaries} - {SILENT_RSU})
+    for k, rsu in enumerate(policies):
+        merged = _merged([s for s in summaries if s["rsu"] == rsu])
+        for ax, (key, _) in zip(axes, PANELS):
+            pts = [(x, group) for x, group in merged if not math.isnan(_value(group[0][key]))]
+            if not pts:
                 continue
-            _errorbar(ax, [xs[i] for i in ok], *zip(*[vals[i] for i in ok]), label=rsu,
-                      linestyle="--" if rsu == SILENT_RSU else "-")
-            if key == "collision" and rsu != SILENT_RSU:
-                for i in ok:
-                    ax.annotate(f"{pts[i]['value']:g}", (xs[i], vals[i][0]), textcoords="offset points",
-                                xytext=(3, 4), fontsize=7, color="grey")
+            xs = [x for x, _ in pts]
+            first = [g[0][key] for _, g in pts]
+            _errorbar(ax, xs, [100 * _value(v) for v in first], [100 * v["low"] for v in first],
+                      [100 * v["high"] for v in first], label=rsu, marker=MARKERS[k % len(MARKERS)])
+            if key == "collision":
+                for x, group in pts:
+                    ax.annotate(", ".join(f"{g['value']:g}" for g in group), (x, 100 * _value(group[0][key])),
+                                textcoords="offset points", xytext=(4, 3), fontsize=7, color="grey")
     front = sorted((s for s in summaries if s["key"] in pareto), key=lambda s: s["air_bytes_per_s"]["mean"])
     if front:
         axes[0].step([s["air_bytes_per_s"]["mean"] for s in front], [100 * s["collision"]["rate"] for s in front],
-                     where="post", color="black", alpha=0.35, linewidth=4, label="Pareto front", zorder=0)
-    axes[0].set_ylabel("episodes with a collision [%]")
-    axes[1].set_ylabel("hidden conflicting users delivered in time [%]")
-    for ax in axes:
+                     where="post", color="black", alpha=0.3, linewidth=5, label="Pareto front", zorder=0)
+    for ax, (_, label) in zip(axes, PANELS):
         ax.set_xlabel("bytes/s on the air, all RSUs (UPER)")
+        ax.set_ylabel(label)
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
-    n = summaries[0]["episodes"]
-    fig.suptitle(f"{scenario}, ego {summaries[0]['ego']}: {n} episodes per cell, same seeds; 95 % intervals "
-                 "(budget in B/s by each point)", fontsize=10)
+    fig.suptitle(f"{scenario}, ego {summaries[0]['ego']}: {summaries[0]['episodes']} episodes per cell, the same "
+                 "seeds; 95 % intervals; the budgets [B/s] by each point", fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=100)
     plt.close(fig)
 
 
