@@ -32,7 +32,12 @@ class DeliveryProbe:
         self._rsu_of_source = {rsu_source_id(rs.index): name for name, rs in env.roadside.items()}
         self.logs: dict[str, DeliveryLog] = {}
         self.json_bytes = dict.fromkeys(env.rsu_names, 0)  # [B] per RSU, its SDSMs in JER
-        self._map_json = 0
+        self._map_json = 0  # [B] the scenario's MAP in JER (0: no MAP)
+        if env.map_frame is not None:
+            kind, value = codec.decode(env.map_frame)
+            self._map_json = codec.json_bytes(kind, value)
+        self._truth: dict[str, dict[int, int]] = {}  # per RSU: objectID -> truth id of its track
+        self._message_truth: dict[int, tuple[object, np.ndarray]] = {}  # id(msg) -> (msg, truth ids)
 
     def after_reset(self) -> None:
         env = self.env
@@ -43,11 +48,8 @@ class DeliveryProbe:
             xy, _ = route.pose_at(s)
             self.logs[name] = DeliveryLog(xy, s)
         self.json_bytes = dict.fromkeys(env.rsu_names, 0)
-        self._truth: dict[str, dict[int, int]] = {n: {} for n in env.rsu_names}  # objectID -> truth id
-        self._message_truth: dict[int, tuple[object, np.ndarray]] = {}  # id(msg) -> (msg, truth ids)
-        if env.map_frame is not None and not self._map_json:
-            kind, value = codec.decode(env.map_frame)
-            self._map_json = codec.json_bytes(kind, value)
+        self._truth = {n: {} for n in env.rsu_names}
+        self._message_truth = {}
         self._observe(live=env.ego_names)
         self._learn_tracks()
 

@@ -52,7 +52,7 @@ CONVENTIONS = {
     "pdms": "NAVSIM v1.1 PDMS adapted to 3 s: NC * DAC * (5 TTC + 5 EP + 2 C) / 12 per sample, then averaged; "
             "plan interpolated to 0.1 s and LQR-tracked on a kinematic bicycle for 30 steps; EP against 15 "
             "PDM-Closed-style IDM proposals",
-    "interval": "95 %: percentile bootstrap for means, Wilson score for rates (coopdrive.eval)",
+    "interval": "95 %: percentile bootstrap for means, Wilson score for rates (coopdrive.stats)",
 }
 
 

@@ -109,16 +109,11 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _presets(args) -> dict[str, str]:
+    """The TOML text of every scenario and agent preset the sweep used, for its report."""
     from coopdrive.config import resolve_preset
 
-    out = {}
-    for kind, names in (("envs", args.scenario), ("agents", [*args.ego, *args.rsu])):
-        for n in names:
-            try:
-                out[n] = resolve_preset(kind, n).read_text()
-            except Exception:  # a user's TOML path: shown by path
-                out[n] = f"# {n}"
-    return out
+    return {n: resolve_preset(kind, n).read_text()
+            for kind, names in (("envs", args.scenario), ("agents", [*args.ego, *args.rsu])) for n in names}
 
 
 def run(args: argparse.Namespace) -> int:

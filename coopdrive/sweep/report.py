@@ -18,6 +18,7 @@ writes, into the sweep folder:
 from __future__ import annotations
 
 import csv
+import io
 import math
 from pathlib import Path
 
@@ -50,8 +51,6 @@ def _csv_row(s: dict, pareto: set[str]) -> dict:
 
 
 def _write_csv(path: Path, rows: list[dict]) -> None:
-    import io
-
     buf = io.StringIO()
     if rows:
         w = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")

@@ -58,21 +58,19 @@ def _init_worker() -> None:
         pass
 
 
-def run_task(task: Task) -> tuple[Task, list[dict], float]:
-    """Run one task's episodes (in a worker or the parent): (task, records, seconds)."""
+def run_task(task: Task) -> tuple[Task, list[dict]]:
+    """Run one task's episodes (in a worker or the parent): (task, its episode records)."""
     global _TEAM
     from coopdrive.environment.parallel import CoopDriveEnv
     from coopdrive.eval import run_episode
     from coopdrive.policies.team import PolicyTeam
 
-    start = time.perf_counter()
     cell = task.cell
     if _TEAM is None or _TEAM[0] != cell.key:
         env = CoopDriveEnv(cell.scenario, overrides=cell.overrides)
         _TEAM = (cell.key, PolicyTeam(env, cell.ego, cell.rsu, cell.ego_overrides))
     team = _TEAM[1]
-    records = [run_episode(team, s, max_steps=task.max_steps) for s in task.seeds]
-    return task, records, time.perf_counter() - start
+    return task, [run_episode(team, s, max_steps=task.max_steps) for s in task.seeds]
 
 
 def run_cells(store: SweepStore, cells: Sequence[Cell], seeds: Sequence[int], *, workers: int = 1,
@@ -92,7 +90,7 @@ def run_cells(store: SweepStore, cells: Sequence[Cell], seeds: Sequence[int], *,
         if workers == 1 or len(tasks) <= 1:
             _init_worker()
             results = map(run_task, tasks)
-            for task, records, _ in results:
+            for task, records in results:
                 store.write(task.cell, records)
                 bar.update(len(records))
         else:
@@ -101,7 +99,7 @@ def run_cells(store: SweepStore, cells: Sequence[Cell], seeds: Sequence[int], *,
             # spawn: safe whatever the parent imported (torch); tasks are grouped by cell,
             # and imap hands them out in order, so a worker mostly stays on one cell
             with mp.get_context("spawn").Pool(workers, initializer=_init_worker) as pool:
-                for task, records, _ in pool.imap_unordered(run_task, tasks):
+                for task, records in pool.imap_unordered(run_task, tasks):
                     store.write(task.cell, records)
                     bar.update(len(records))
     finally:
