@@ -159,6 +159,7 @@ def run(args: argparse.Namespace) -> int:
         doc["open_loop"] = open_loop_rows(out, args.log, args.checkpoint, args.axes, split=args.split,
                                           fraction=args.fraction, steps=args.sample_steps)
     doc["run"]["total_s"] = time.perf_counter() - started
+    doc["history"] = _record_run(out, doc["command_line"], doc["run"])
     written = write_report(out, doc)
     from coopdrive.data.atomic import atomic_write_text
 
@@ -170,6 +171,24 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps({"command": f"sweep {args.kind}", **{k: v for k, v in doc.items() if k != "presets"}},
                          default=float))
     return 0
+
+
+def _record_run(out, command_line: str, run: dict) -> dict:
+    """Append this invocation to ``OUT/runs.jsonl`` and total every run into the folder:
+    a resumed sweep's report still says what the whole sweep cost."""
+    log = out / "runs.jsonl"
+    if run["episodes_run"]:
+        with open(log, "a") as f:
+            f.write(json.dumps({"time": time.strftime("%Y-%m-%dT%H:%M:%S"), "command_line": command_line,
+                                "episodes_run": run["episodes_run"], "wall_s": round(run["wall_s"], 1)}) + "\n")
+    runs = []
+    for line in log.read_text().splitlines() if log.exists() else []:
+        try:
+            runs.append(json.loads(line))
+        except json.JSONDecodeError:
+            continue  # a line cut by a kill mid-write: that run's figures are lost, the others are not
+    return {"runs": len(runs), "episodes_run": sum(r["episodes_run"] for r in runs),
+            "wall_s": sum(r["wall_s"] for r in runs)}
 
 
 def format_summary(doc: dict) -> str:

@@ -243,6 +243,8 @@ def write_report(folder: Path, doc: dict) -> list[Path]:
              f"- {len(summaries)} cells; {doc['run']['episodes_run']} episodes run by this command, "
              f"{doc['run']['episodes_on_disk']} found on disk; wall time {doc['run']['wall_s']:.0f} s "
              f"with {doc['workers']} worker(s)",
+             f"- all {doc['history']['runs']} run(s) into this folder (runs.jsonl): "
+             f"{doc['history']['episodes_run']} episodes in {doc['history']['wall_s'] / 60:.1f} min of wall time",
              f"- budget scope: {doc.get('scope', '-')}; reference policy of the paired comparisons: {doc['reference']}",
              "- intervals: 95 %; Wilson score for rates, seeded percentile bootstrap for means, episode bootstrap "
              "for pooled shares; paired: exact McNemar on the discordant seeds, paired bootstrap of the per-seed "

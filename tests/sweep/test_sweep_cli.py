@@ -69,6 +69,9 @@ def test_rerunning_runs_nothing_and_a_larger_episodes_extends(tiny, tmp_path):
     doc = json.loads(again.stdout.strip().splitlines()[-1])
     assert (doc["run"]["episodes_run"], doc["run"]["episodes_on_disk"]) == (3, 6)
     assert all(c["episodes"] == 3 for c in doc["cells"])
+    # the report totals both runs into the folder
+    assert doc["history"]["runs"] == 2 and doc["history"]["episodes_run"] == 9
+    assert "all 2 run(s) into this folder (runs.jsonl): 9 episodes" in (out / "report.md").read_text()
 
 
 def test_a_killed_sweep_resumes_to_the_uninterrupted_records(tmp_path):
