@@ -5,8 +5,9 @@
   intervals, the delivered share pooled over episodes), the bytes all its RSUs put on
   the air together, and in multi-ego scenarios the same summary per ego;
 - :func:`paired_comparisons` - within each condition (scenario, axis, level), a
-  reference RSU policy against every other on the same seeds: McNemar on collisions,
-  paired bootstrap on route completion, progress and min TTC;
+  reference RSU policy against every other, and every policy against the silent one,
+  on the same seeds: McNemar on collisions and at-fault collisions, paired bootstrap on
+  route completion, progress and min TTC;
 - :func:`pareto_front` - the cells no other cell beats on both collision rate and bytes.
 """
 
@@ -42,8 +43,10 @@ def cell_summary(store: SweepStore, cell: Cell, seeds: Sequence[int]) -> dict:
 
 
 def paired_comparisons(store: SweepStore, cells: Sequence[Cell], seeds: Sequence[int], reference: str) -> list[dict]:
-    """``reference`` (an RSU policy) against each other policy of the same condition, seed
-    by seed. On the budget axis the silent policy (budget-free) joins every budget's group."""
+    """Seed-by-seed comparisons within each condition: ``reference`` (an RSU policy)
+    against each other policy, then every policy against the silent one ("does V2X
+    help at all?"). On the budget axis the silent policy (budget-free) joins every
+    budget's group."""
     groups: dict[tuple, list[Cell]] = defaultdict(list)
     silent = {c.scenario: c for c in cells if c.rsu == SILENT_RSU and c.axis == "budget"}
     for c in cells:
@@ -53,20 +56,24 @@ def paired_comparisons(store: SweepStore, cells: Sequence[Cell], seeds: Sequence
     for (scenario, ego, axis, value), members in groups.items():
         if axis == "budget" and scenario in silent:
             members = members + [silent[scenario]]
-        ref = [c for c in members if c.rsu == reference]
-        if not ref:
-            continue
-        a = store.episodes(ref[0], seeds)
-        for other in members:
-            if other.rsu == reference:
+        done: set[frozenset] = set()
+        for ref in (reference, SILENT_RSU):
+            a_cell = next((c for c in members if c.rsu == ref), None)
+            if a_cell is None:
                 continue
-            b = store.episodes(other, seeds)
-            row = {"scenario": scenario, "ego": ego, "axis": axis, "value": value, "a": reference, "b": other.rsu}
-            for flag in PAIRED_FLAGS:
-                row[flag] = paired_flags(a, b, flag)
-            for key in PAIRED_MEANS:
-                row[key] = paired_difference({r["seed"]: r[key] for r in a}, {r["seed"]: r[key] for r in b})
-            out.append(row)
+            a = store.episodes(a_cell, seeds)
+            for other in members:
+                pair = frozenset((ref, other.rsu))
+                if other.rsu == ref or pair in done:
+                    continue
+                done.add(pair)
+                b = store.episodes(other, seeds)
+                row = {"scenario": scenario, "ego": ego, "axis": axis, "value": value, "a": ref, "b": other.rsu}
+                for flag in PAIRED_FLAGS:
+                    row[flag] = paired_flags(a, b, flag)
+                for key in PAIRED_MEANS:
+                    row[key] = paired_difference({r["seed"]: r[key] for r in a}, {r["seed"]: r[key] for r in b})
+                out.append(row)
     return out
 
 

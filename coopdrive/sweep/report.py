@@ -98,14 +98,15 @@ def _cell_table(summaries: list[dict], pareto: set[str]) -> list[str]:
 
 
 def _paired_table(rows: list[dict]) -> list[str]:
-    head = ("condition", "A", "B", "collisions A only / B only", "McNemar p", "route compl. A-B", "progress m A-B",
-            "min TTC s A-B")
+    head = ("condition", "A", "B", "collisions A only / B only", "McNemar p", "at fault A only / B only",
+            "McNemar p", "route compl. A-B", "progress m A-B", "min TTC s A-B")
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for p in rows:
-        c = p["collision"]
+        c, f = p["collision"], p["at_fault"]
         cond = f"{p['value']:g} B/s" if p["axis"] == "budget" else f"{p['axis']} {p['value']:g}"
         lines.append("| " + " | ".join((
             cond, p["a"], p["b"], f"{c['only_a']} / {c['only_b']}", f"{c['p_value']:.3f}",
+            f"{f['only_a']} / {f['only_b']}", f"{f['p_value']:.3f}",
             _ci(p["route_completion"], digits=3), _ci(p["progress_m"]), _ci(p["min_ttc_s"], digits=2))) + " |")
     return lines
 
@@ -262,7 +263,8 @@ def write_report(folder: Path, doc: dict) -> list[Path]:
         lines += _cell_table(rows, pareto) + [""]
         pr = [p for p in paired if p["scenario"] == scenario]
         if pr:
-            lines += [f"Paired on the same seeds, A = {doc['reference']}:", ""] + _paired_table(pr) + [""]
+            lines += [f"Paired on the same seeds: {doc['reference']} against each policy, then each against "
+                      f"{SILENT_RSU}:", ""] + _paired_table(pr) + [""]
         if any("per_ego" in s for s in rows):
             lines += ["Per ego:", ""] + _per_ego_table(rows) + [""]
     if doc.get("open_loop"):

@@ -55,8 +55,9 @@ def test_a_tiny_budget_sweep_writes_its_outputs(tiny):
     assert all(c["air_bytes_per_s"]["mean"] > 0 for c in risk) and all(c["episodes"] == 2 for c in doc["cells"])
     silent = [c for c in doc["cells"] if c["rsu"] == "rsu-none"][0]
     assert silent["air_bytes_per_s"]["mean"] == 0 and silent["air_json_bytes_per_s"]["mean"] == 0
-    # paired rows: risk against none at each budget, on both seeds
-    assert sorted((p["value"], p["b"]) for p in doc["paired"]) == [(150.0, "rsu-none"), (600.0, "rsu-none")]
+    # paired rows: risk against none at each budget (once: not again as none against risk), on both seeds
+    assert sorted((p["value"], p["a"], p["b"]) for p in doc["paired"]) == [(150.0, "rsu-risk", "rsu-none"),
+                                                                           (600.0, "rsu-risk", "rsu-none")]
     assert all(p["collision"]["seeds"] == 2 for p in doc["paired"])
     lines = (out / "cells.csv").read_text().splitlines()
     assert lines[0].startswith("scenario,ego,rsu,axis,value,episodes,collision") and len(lines) == 4
