@@ -40,6 +40,7 @@ from coopdrive.metrics.pdms_scene import Scene, agent_timeline
 from coopdrive.metrics.road_area import RoadArea
 
 Planner = Callable[[dict, list, torch.Generator], Any]
+ROAD_SECTIONS = ("world", "occluders")  # the sections of a logged scenario config a PDMS scene reads
 SAMPLE_STEPS = 20  # Euler steps of a flow checkpoint's sampling (the OmniV2X paper's)
 CONVENTIONS = {
     "l2_uniad": M.L2_CONVENTIONS["uniad"],
@@ -116,8 +117,12 @@ class Roads:
                 self.missing[scenario] = f"{log}: the manifest has no simulator scenario config for {scenario!r}"
                 self._layouts[key] = None
             else:
+                # only what the road and its static obstacles are made of: a log written by an
+                # older version keeps its road even where it spells another section (its
+                # tracker backend, say) in a way this version no longer takes
+                road = {k: resolved[k] for k in ROAD_SECTIONS if k in resolved}
                 try:
-                    cfg = from_dict(ScenarioConfig, resolved, source=f"{log}/manifest.json configs.{scenario}")
+                    cfg = from_dict(ScenarioConfig, road, source=f"{log}/manifest.json configs.{scenario}")
                 except ConfigError as e:
                     self.missing[scenario] = str(e)
                     self._layouts[key] = None

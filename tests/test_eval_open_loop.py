@@ -97,3 +97,24 @@ def test_a_checkpoint_scores_with_and_without_its_v2x_objects(tmp_path, capsys):
     rows = json.loads(capsys.readouterr().out.strip().splitlines()[-1])["rows"]
     assert [r["dataset"]["v2x"] for r in rows] == [True, False]
     assert all(np.isfinite(r["l2_uniad"]["avg"]) for r in rows)
+
+
+def test_a_log_from_an_older_version_keeps_its_road():
+    # logs collected before the batched tracker record tracker.kalman_backend = "numpy",
+    # which today's config refuses; the PDMS scene reads only the road sections
+    import dataclasses
+    from types import SimpleNamespace
+
+    from coopdrive.config import ConfigError, from_dict, jsonable
+    from coopdrive.eval_open_loop import Roads
+    from coopdrive.scenario import ScenarioConfig, load_scenario
+
+    resolved = jsonable(dataclasses.asdict(load_scenario("intersection-occluded")))
+    resolved["tracker"]["kalman_backend"] = "numpy"
+    with pytest.raises(ConfigError, match="kalman_backend='numpy'"):
+        from_dict(ScenarioConfig, resolved)
+    manifest = SimpleNamespace(configs={"intersection-occluded": {"scenario": resolved}})
+    roads = Roads(SimpleNamespace(roots=["old-log"], manifests=[manifest]))
+    cfg, layout = roads._layout("old-log", "intersection-occluded")
+    assert cfg.world == load_scenario("intersection-occluded").world and len(cfg.occluders) == 1
+    assert not roads.missing
