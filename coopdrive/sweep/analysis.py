@@ -5,8 +5,8 @@
   intervals, the delivered share pooled over episodes), the bytes all its RSUs put on
   the air together, and in multi-ego scenarios the same summary per ego;
 - :func:`paired_comparisons` - within each condition (scenario, axis, level), a
-  reference RSU policy against every other, and every policy against the silent one,
-  on the same seeds: McNemar on collisions and at-fault collisions, paired bootstrap on
+  reference RSU policy against every other, and every policy against the silent one;
+  along each robustness axis, every level against the first; all on the same seeds: McNemar on collisions and at-fault collisions, paired bootstrap on
   route completion, progress and min TTC;
 - :func:`pareto_front` - the cells no other cell beats on both collision rate and bytes.
 """
@@ -45,8 +45,9 @@ def cell_summary(store: SweepStore, cell: Cell, seeds: Sequence[int]) -> dict:
 def paired_comparisons(store: SweepStore, cells: Sequence[Cell], seeds: Sequence[int], reference: str) -> list[dict]:
     """Seed-by-seed comparisons within each condition: ``reference`` (an RSU policy)
     against each other policy, then every policy against the silent one ("does V2X
-    help at all?"). On the budget axis the silent policy (budget-free) joins every
-    budget's group."""
+    help at all?"); on the budget axis the silent policy (budget-free) joins every
+    budget's group. On a robustness axis, also each level against the axis's first
+    (least degraded) level, for the same policy ("what does this degradation cost?")."""
     groups: dict[tuple, list[Cell]] = defaultdict(list)
     silent = {c.scenario: c for c in cells if c.rsu == SILENT_RSU and c.axis == "budget"}
     for c in cells:
@@ -69,12 +70,29 @@ def paired_comparisons(store: SweepStore, cells: Sequence[Cell], seeds: Sequence
                 done.add(pair)
                 b = store.episodes(other, seeds)
                 row = {"scenario": scenario, "ego": ego, "axis": axis, "value": value, "a": ref, "b": other.rsu}
-                for flag in PAIRED_FLAGS:
-                    row[flag] = paired_flags(a, b, flag)
-                for key in PAIRED_MEANS:
-                    row[key] = paired_difference({r["seed"]: r[key] for r in a}, {r["seed"]: r[key] for r in b})
-                out.append(row)
+                out.append(_paired_row(row, a, b))
+    # robustness: each level of an axis against its first (least degraded) level, same policy
+    levels: dict[tuple, list[Cell]] = defaultdict(list)
+    for c in cells:
+        if c.axis != "budget":
+            levels[(c.scenario, c.ego, c.rsu, c.axis)].append(c)
+    for (scenario, ego, rsu, axis), members in levels.items():
+        first, *rest = sorted(members, key=lambda c: c.value)
+        a = store.episodes(first, seeds)
+        for other in rest:
+            row = {"scenario": scenario, "ego": ego, "axis": axis, "value": other.value,
+                   "a": f"{rsu} at {first.value:g}", "b": f"{rsu} at {other.value:g}"}
+            out.append(_paired_row(row, a, store.episodes(other, seeds)))
     return out
+
+
+def _paired_row(row: dict, a: list[dict], b: list[dict]) -> dict:
+    """``row`` with the paired statistics of episode records ``a`` against ``b``."""
+    for flag in PAIRED_FLAGS:
+        row[flag] = paired_flags(a, b, flag)
+    for key in PAIRED_MEANS:
+        row[key] = paired_difference({r["seed"]: r[key] for r in a}, {r["seed"]: r[key] for r in b})
+    return row
 
 
 def pareto_front(summaries: Sequence[dict]) -> list[str]:

@@ -263,8 +263,9 @@ def write_report(folder: Path, doc: dict) -> list[Path]:
         lines += _cell_table(rows, pareto) + [""]
         pr = [p for p in paired if p["scenario"] == scenario]
         if pr:
-            lines += [f"Paired on the same seeds: {doc['reference']} against each policy, then each against "
-                      f"{SILENT_RSU}:", ""] + _paired_table(pr) + [""]
+            lines += [f"Paired on the same seeds: {doc['reference']} against each policy, each policy against "
+                      f"{SILENT_RSU}, and along a robustness axis each level against its first:", ""]
+            lines += _paired_table(pr) + [""]
         if any("per_ego" in s for s in rows):
             lines += ["Per ego:", ""] + _per_ego_table(rows) + [""]
     if doc.get("open_loop"):

@@ -104,6 +104,8 @@ def test_a_robustness_sweep_runs_its_axes(tmp_path, capsys):
     assert code == 0
     doc = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert [(c["axis"], c["value"]) for c in doc["cells"]] == [("loss", 0.0), ("loss", 0.5), ("gnss_level", 4.0)]
+    # one policy: the paired rows compare the levels of an axis (loss 0.5 against loss 0)
+    assert [(p["a"], p["b"]) for p in doc["paired"]] == [("rsu-risk at 0", "rsu-risk at 0.5")]
     assert (tmp_path / "robustness_intersection-occluded.png").stat().st_size > 0
 
 
