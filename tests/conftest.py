@@ -1,4 +1,5 @@
-"""Every test starts from the same random state, whatever ran before it.
+"""Every test starts from the same random state, whatever ran before it, and property
+tests (hypothesis) draw the same examples on every run.
 
 Tests should draw from their own seeded generators; this fixture is the safety net for
 library code and tests that touch a global generator (``torch.randn`` without a
@@ -14,8 +15,15 @@ import sys
 
 import numpy as np
 import pytest
+from hypothesis import settings
 
 GLOBAL_SEED = 0
+
+# hypothesis draws its examples at random by default, so a property test could pass here
+# and fail in CI on an example never seen before; derandomized, each test's examples
+# follow from the test itself, the same on every run and machine
+settings.register_profile("deterministic", derandomize=True)
+settings.load_profile("deterministic")
 
 
 @pytest.fixture(autouse=True)

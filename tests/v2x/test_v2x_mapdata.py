@@ -19,6 +19,7 @@ from coopdrive.v2x.messages import MapConnection, MapIntersection, MapLane, MapM
 from coopdrive.v2x.samples import sample_map
 
 REF = GeoOrigin(42.0, -83.0, 0.0)
+EARTH_RADIUS_M = 6.371e6  # [m] mean radius, for the curvature term of a tolerance
 
 
 @pytest.mark.parametrize("step_m, alternative, bits", [
@@ -54,7 +55,11 @@ def test_nodes_never_accumulate_rounding(points):
     nodes = nodes_to_j2735(points, REF, "n")
     back = nodes_from_j2735(nodes, REF, "n")
     for node, (x, y), (bx, by) in zip(nodes, points, back):
-        tol = 0.0056 if node["delta"][0] == "node-LatLon" else 0.005 + 1e-6
+        # an absolute node: half of 1e-7 deg in latitude (at most 0.559 cm), plus the
+        # height the flat point has above the ellipsoid (d^2 / 2R, dropped by the 2-D
+        # node) seen along the horizontal (x d / R): d^3 / 2R^2, 0.03 cm at 2.8 km
+        d = math.hypot(x, y)
+        tol = 0.00559 + d ** 3 / (2 * EARTH_RADIUS_M ** 2) if node["delta"][0] == "node-LatLon" else 0.005 + 1e-6
         assert max(abs(bx - x), abs(by - y)) <= tol
 
 
