@@ -119,6 +119,9 @@ def _presets(args) -> dict[str, str]:
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    from coopdrive.config import ConfigError
+    from coopdrive.data.atomic import atomic_write_text
+    from coopdrive.policies.registry import agent_preset
     from coopdrive.sweep import analysis, cells as C
     from coopdrive.sweep.report import write_report
     from coopdrive.sweep.runner import run_cells
@@ -127,9 +130,10 @@ def run(args: argparse.Namespace) -> int:
     if len(args.ego) != 1:
         raise ArgumentValueError("--ego", "a sweep drives one ego preset (run one sweep per ego preset)")
     ego = args.ego[0]
-    from coopdrive.policies.registry import agent_preset
-
-    reference = agent_preset(args.reference)
+    try:
+        reference = agent_preset(args.reference)
+    except ConfigError as e:
+        raise ArgumentValueError("--reference", str(e)) from None
     if args.kind == "budgets":
         cells = C.budget_cells(args.scenario, ego, args.rsu, args.budgets, args.scope, tuple(args.ego_overrides),
                                tuple(args.overrides))
@@ -137,6 +141,11 @@ def run(args: argparse.Namespace) -> int:
         if bool(args.log) != bool(args.checkpoint):
             raise ArgumentValueError("--log" if args.checkpoint else "--checkpoint",
                                      "open-loop robustness needs both --log DIR and --checkpoint PATH")
+        # checked before the closed loop runs, not after it
+        if args.log and not (Path(args.log) / "manifest.json").is_file():
+            raise ArgumentValueError("--log", expected(args.log, "a log folder with a manifest.json"))
+        if args.checkpoint and not Path(args.checkpoint).is_dir():
+            raise ArgumentValueError("--checkpoint", expected(args.checkpoint, "an OmniV2X checkpoint folder"))
         cells = C.robustness_cells(args.scenario, ego, args.rsu, args.axes, tuple(args.ego_overrides),
                                    tuple(args.overrides))
     out = Path(args.out)
@@ -146,7 +155,8 @@ def run(args: argparse.Namespace) -> int:
     ran = run_cells(store, cells, seeds, workers=args.workers, chunk=args.chunk, max_steps=args.max_steps,
                     progress=not args.no_progress)
     summaries = [analysis.cell_summary(store, c, seeds) for c in cells]
-    doc = {"command_line": "coopdrive " + shlex.join(getattr(args, "argv", sys.argv[1:])), "kind": args.kind, "scenarios": list(args.scenario), "ego": ego,
+    command_line = "coopdrive " + shlex.join(getattr(args, "argv", sys.argv[1:]))
+    doc = {"command_line": command_line, "kind": args.kind, "scenarios": list(args.scenario), "ego": ego,
            "rsus": list(args.rsu), "seeds": seeds, "workers": args.workers, "reference": reference,
            "scope": getattr(args, "scope", None), "run": ran, "cells": summaries,
            "paired": analysis.paired_comparisons(store, cells, seeds, reference),
@@ -161,8 +171,6 @@ def run(args: argparse.Namespace) -> int:
     doc["run"]["total_s"] = time.perf_counter() - started
     doc["history"] = _record_run(out, doc["command_line"], doc["run"])
     written = write_report(out, doc)
-    from coopdrive.data.atomic import atomic_write_text
-
     atomic_write_text(out / "sweep.json", json.dumps({k: v for k, v in doc.items() if k != "presets"},
                                                      default=float, indent=1))
     print(format_summary(doc))

@@ -113,6 +113,8 @@ def test_a_robustness_sweep_runs_its_axes(tmp_path, capsys):
     (["budgets", "--budgets", "0,100"], "--budgets"),
     (["robustness", "--axes", "speed"], "unknown robustness axis 'speed'"),
     (["robustness", "--log", "somewhere"], "--checkpoint"),
+    (["robustness", "--log", "nowhere", "--checkpoint", "nothing"], "--log: got 'nowhere'"),
+    (["budgets", "--reference", "no-such-policy"], "--reference: no agent"),
     (["budgets", "--ego", "idm-v2x,expert"], "--ego: a sweep drives one ego preset"),
 ])
 def test_bad_flags_are_named(tmp_path, capsys, argv, message):
