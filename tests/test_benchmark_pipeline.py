@@ -1,4 +1,4 @@
-"""benchmarks/pipeline.py: its --quick run times every stage and reports what it printed."""
+"""benchmarks/pipeline.py and sweep.py: their --quick runs measure every part and report what they printed."""
 
 from __future__ import annotations
 
@@ -29,3 +29,17 @@ def test_pipeline_quick_times_every_stage():
     assert all(r["env_steps"] >= 40 and r["env_steps_per_s"] > 0 for r in result["rl_collection"])
     assert (result["gpu"] is None) == ("GPU column: no CUDA device here" in lines)
     assert any(line.startswith(f"collection: {c['samples_per_s']:.1f} samples/s") for line in lines)
+
+
+@pytest.mark.slow
+def test_sweep_quick_reports_the_probe_share_and_both_worker_counts():
+    out = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "sweep.py"), "--quick", "--json"],
+                         capture_output=True, text=True, timeout=600, cwd=ROOT)
+    assert out.returncode == 0, out.stderr[-2000:]
+    result = json.loads(out.stdout.strip().splitlines()[-1])
+    probe = result["probe"]
+    assert 0 < probe["probe_share"] < 1 and probe["ratio_with_over_without"] == pytest.approx(
+        1 / (1 - probe["probe_share"]), rel=1e-9)
+    assert [r["workers"] for r in result["sweep"]] == [1, 2] and all(r["episodes"] == 4 for r in result["sweep"])
+    assert result["ratio_2_over_1_workers"] == pytest.approx(
+        result["sweep"][1]["episodes_per_s"] / result["sweep"][0]["episodes_per_s"], rel=1e-9)
