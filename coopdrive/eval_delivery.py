@@ -25,13 +25,13 @@ OBJECT_ID_MODULUS = 65536  # an SDSM objectID is the tracker's id modulo 2^16 (J
 
 class DeliveryProbe:
     """Call :meth:`after_reset` once and :meth:`after_step` after every env step;
-    :meth:`ego_record` and :meth:`json_bytes` give the episode's figures."""
+    :meth:`ego_record` and :meth:`json_bytes_sent` give the episode's figures."""
 
     def __init__(self, env: CoopDriveEnv):
         self.env = env
         self._rsu_of_source = {rsu_source_id(rs.index): name for name, rs in env.roadside.items()}
         self.logs: dict[str, DeliveryLog] = {}
-        self.json_bytes = dict.fromkeys(env.rsu_names, 0)  # [B] per RSU, its SDSMs in JER
+        self._sdsm_json = dict.fromkeys(env.rsu_names, 0)  # [B] per RSU, its SDSMs so far in JER
         self._map_json = 0  # [B] the scenario's MAP in JER (0: no MAP)
         if env.map_frame is not None:
             kind, value = codec.decode(env.map_frame)
@@ -47,7 +47,7 @@ class DeliveryProbe:
             s = np.arange(0.0, route.length + ROUTE_SAMPLE_M, ROUTE_SAMPLE_M).clip(max=route.length)
             xy, _ = route.pose_at(s)
             self.logs[name] = DeliveryLog(xy, s)
-        self.json_bytes = dict.fromkeys(env.rsu_names, 0)
+        self._sdsm_json = dict.fromkeys(env.rsu_names, 0)
         self._truth = {n: {} for n in env.rsu_names}
         self._message_truth = {}
         self._observe(live=env.ego_names)
@@ -60,7 +60,7 @@ class DeliveryProbe:
             frame = rs.last_frame
             if frame is not None:
                 kind, value = codec.decode(frame)
-                self.json_bytes[name] += codec.json_bytes(kind, value)
+                self._sdsm_json[name] += codec.json_bytes(kind, value)
         self._observe(live)
         self._learn_tracks()
 
@@ -69,7 +69,7 @@ class DeliveryProbe:
 
     def json_bytes_sent(self) -> dict[str, int]:
         """[B] per RSU: its SDSMs and MAPs of the episode so far, in JER."""
-        env, out = self.env, dict(self.json_bytes)
+        env, out = self.env, dict(self._sdsm_json)
         if env.map_frame is not None:
             for name in out:  # every MAP is the same frame: count them by the bytes of their link
                 out[name] += env.channel.bytes_sent(f"{name}:map") // len(env.map_frame) * self._map_json

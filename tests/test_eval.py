@@ -88,3 +88,28 @@ def test_cli_help_names_the_intervals_and_a_bad_preset_names_its_flag(capsys):
         _cli(["eval", "--ego", "no-such-ego", "--episodes", "1", "--no-progress"])
     assert e.value.code == 2
     assert "--ego: no agent named 'no-such-ego'" in capsys.readouterr().err
+
+
+def test_the_delivery_probe_is_passive_and_sizes_every_sdsm_in_json():
+    # the same seed driven by hand, without the probe: the same drive, and the JSON bytes
+    # the record reports are the JER sizes of the frames the RSU put on the air
+    from coopdrive.environment.parallel import CoopDriveEnv
+    from coopdrive.eval import run_episode
+    from coopdrive.policies.team import PolicyTeam
+    from coopdrive.v2x import codec
+
+    team = PolicyTeam(CoopDriveEnv("intersection-occluded"), "idm-v2x", "rsu-all")
+    rec = run_episode(team, 11, max_steps=8)
+    obs, infos = team.reset(11)
+    start, jer, received = infos["ego_0"]["progress_m"], 0, 0
+    for _ in range(8):
+        obs, _, _, _, infos = team.env.step(team.actions(obs))
+        frame = team.env.roadside["rsu_0"].last_frame
+        if frame is not None:
+            jer += codec.json_bytes(*codec.decode(frame))
+        received += infos["ego_0"]["bytes_received"]
+    ego = rec["egos"]["ego_0"]
+    assert ego["progress_m"] == infos["ego_0"]["progress_m"] - start  # the same drive, to the bit
+    assert ego["received_bytes_per_s"] == received / (8 * 0.5) and received > 0
+    assert rec["json_bytes_per_s"]["rsu_0"] == pytest.approx(jer / (8 * 0.5), rel=1e-12) and jer > 0
+    assert jer > 10 * rec["bytes_per_s"]["rsu_0"] * 8 * 0.5  # JER spells member names: > 10x UPER
