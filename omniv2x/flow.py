@@ -158,9 +158,11 @@ class FlowPlanner(PlannerBase):
     def plan_context(self, batch: dict, reuse_kv: bool = True) -> PlanContext:
         """Encode the context once per plan; with reuse_kv, project every block's K/V too."""
         ctx = self.encode(batch)
-        return self._plan(ctx.tokens, ctx.mask, reuse_kv)
+        return self.plan_from_context(ctx.tokens, ctx.mask, reuse_kv)
 
-    def _plan(self, tokens: torch.Tensor, mask: torch.Tensor, reuse_kv: bool) -> PlanContext:
+    def plan_from_context(self, tokens: torch.Tensor, mask: torch.Tensor, reuse_kv: bool = True) -> PlanContext:
+        """The PlanContext of encoded context tokens (B, L, D) and their mask (B, L): what a
+        caller that reads the context itself (an RL policy's noise head) plans from."""
         kv = [blk.project_kv(tokens) for blk in self.blocks] if reuse_kv else None
         return PlanContext(tokens, additive_attn_mask(mask, tokens.dtype), kv)
 
@@ -225,7 +227,7 @@ class FlowPlanner(PlannerBase):
         """{"loss", "flow", ["map_recon"]}: flow-matching MSE in normalised units (+ aux)."""
         ctx = self.encode(batch)  # validates the batch
         x1 = self.target(batch)  # (B, H, 2) data
-        plan = self._plan(ctx.tokens, ctx.mask, reuse_kv=True)
+        plan = self.plan_from_context(ctx.tokens, ctx.mask, reuse_kv=True)
         B = x1.shape[0]
         x0 = torch.randn(x1.shape, generator=generator, device=x1.device)  # (B, H, 2) noise
         t = self.train_time(B, generator, x1.device)  # (B,)

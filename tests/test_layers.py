@@ -40,7 +40,7 @@ LAYERS_LOWEST_FIRST = [
     {"coopdrive.data"},
     {"coopdrive.cli", "coopdrive.demo", "coopdrive.demo_gif", "coopdrive.eval", "coopdrive.eval_cli",
      "coopdrive.eval_delivery", "coopdrive.eval_open_loop", "coopdrive.expert_world", "coopdrive.recipes",
-     "coopdrive.sweep", "coopdrive.training", "coopdrive.train_cli"},
+     "coopdrive.rl", "coopdrive.sweep", "coopdrive.training", "coopdrive.train_cli"},
 ]
 
 

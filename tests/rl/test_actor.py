@@ -1,0 +1,101 @@
+"""The ReinFlow actor: a TorchRL ProbabilisticActor over the flow planner's noisy chain.
+Before any update the PPO ratio is exactly 1; the loss's gradients reach the velocity
+field and the noise head; the deterministic sample is the planner's own noise-free plan."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "omniv2x"))
+import omniv2x  # noqa: E402
+from omniv2x_fixtures import make_batch, randomize, tiny_config  # noqa: E402
+
+from coopdrive.rl.actor import NoiseHead, ReinFlowChain, plan_of, reinflow_actor  # noqa: E402
+
+
+@pytest.fixture
+def setup():
+    from tensordict import TensorDict
+
+    torch.manual_seed(0)
+    cfg = tiny_config()
+    planner = randomize(omniv2x.build_planner(cfg)).eval()
+    planner.fit_normalizer(make_batch(cfg, B=64, seed=9)["disp"])
+    batch = make_batch(cfg, B=5, seed=1, disp=False)
+    keys = sorted(batch)
+    actor = reinflow_actor(planner, keys)
+    return planner, actor, TensorDict(batch, batch_size=[5]), keys
+
+
+def test_a_rollout_stores_the_chain_and_its_log_prob(setup):
+    planner, actor, td, _ = setup
+    out = actor(td.clone())
+    chain, lp, sigma = out["action"], out["action_log_prob"], out["sigma"]
+    assert chain.shape == (5, 5, planner.cfg.horizon, 2) and lp.shape == (5,) and torch.isfinite(lp).all()
+    assert torch.all((sigma >= 0.10) & (sigma <= 0.24)) and torch.allclose(sigma, torch.full_like(sigma, 0.17))
+    assert plan_of(planner, chain).shape == (5, planner.cfg.horizon, 2)
+
+
+def test_the_ppo_ratio_is_exactly_one_before_the_first_update(setup):
+    from torchrl.objectives import ClipPPOLoss
+
+    _, actor, td, _ = setup
+    with torch.no_grad():  # a rollout, as a collector runs it
+        data = actor(td.clone())
+    data["advantage"] = torch.randn(5, 1, generator=torch.Generator().manual_seed(3))
+    loss = ClipPPOLoss(actor, None, clip_epsilon=0.01, entropy_bonus=False)
+    loss.set_keys(action="action", sample_log_prob="action_log_prob", advantage="advantage")
+    out = loss(data)
+    assert float(out["kl_approx"]) == 0.0 and float(out["clip_fraction"]) == 0.0
+    assert torch.equal(out["loss_objective"], -data["advantage"].mean())
+    # the re-scored log-probability is the stored one, bit for bit
+    assert torch.equal(actor.get_dist(data).log_prob(data["action"]), data["action_log_prob"])
+
+
+def test_the_loss_reaches_the_velocity_field_and_the_noise_head(setup):
+    from torchrl.objectives import ClipPPOLoss
+
+    planner, actor, td, _ = setup
+    with torch.no_grad():
+        data = actor(td.clone())
+    data["advantage"] = torch.ones(5, 1)
+    loss = ClipPPOLoss(actor, None, clip_epsilon=0.01, entropy_bonus=False)
+    loss.set_keys(action="action", sample_log_prob="action_log_prob", advantage="advantage")
+    loss(data)["loss_objective"].backward()
+    velocity_grads = [p.grad for p in planner.blocks.parameters() if p.grad is not None]
+    assert velocity_grads and any(float(g.abs().sum()) > 0 for g in velocity_grads)
+    head = actor.noise_head
+    assert float(head.out.weight.grad.abs().sum()) > 0 and float(head.out.bias.grad.abs()) > 0
+
+
+def test_exploration_type_picks_sampled_or_noise_free_chains(setup):
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    _, actor, td, _ = setup
+    sampled = actor(td.clone())["action"]
+    assert not torch.equal(sampled[:, 0], torch.zeros_like(sampled[:, 0]))  # x_0 drawn from N(0, I)
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        fixed = actor(td.clone())["action"]
+    assert torch.equal(fixed[:, 0], torch.zeros_like(fixed[:, 0]))
+    assert not torch.equal(fixed, actor(td.clone())["action"])  # sampling is back outside the context
+
+
+def test_the_deterministic_sample_is_the_noise_free_plan(setup):
+    planner, actor, td, keys = setup
+    params = actor.module[0](td.clone())
+    dist = ReinFlowChain(params["tokens"], params["mask"], params["sigma"], planner)
+    chain = dist.deterministic_sample
+    assert torch.equal(chain[:, 0], torch.zeros_like(chain[:, 0]))
+    batch = {k: td[k] for k in keys}
+    plan = planner.sample(batch, steps=4, noise=torch.zeros(5, planner.cfg.horizon, 2))
+    assert torch.allclose(plan_of(planner, chain), plan, atol=1e-5)
+    assert torch.equal(dist.mode, chain)
+
+
+def test_bad_settings_are_named():
+    with pytest.raises(ValueError, match=r"noise bounds \(0.3, 0.1\)"):
+        NoiseHead(32, 4, (0.3, 0.1))
