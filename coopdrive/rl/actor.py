@@ -168,3 +168,33 @@ def reinflow_actor(planner, observation_keys: Sequence[str], steps: int = FINE_T
                                return_log_prob=True, default_interaction_type=InteractionType.RANDOM)
     actor.noise_head = head
     return actor
+
+
+class ValueHead(nn.Module):
+    """V(s) from the pooled context: the critic.
+
+    It shares the planner's context encoder and reads it detached (under no_grad): the
+    critic's loss never moves the representation the policy plans from, and the
+    encoder is trained by the policy gradient alone. A copy would double the encoder's
+    parameters for a head that only needs a summary of the context.
+    """
+
+    def __init__(self, planner, keys: Sequence[str], hidden: int = 64):
+        super().__init__()
+        self.planner, self.keys = planner, tuple(keys)
+        d = planner.cfg.d_model
+        self.mlp = nn.Sequential(nn.Linear(d, hidden), nn.SiLU(), nn.Linear(hidden, hidden), nn.SiLU(),
+                                 nn.Linear(hidden, 1))
+
+    def forward(self, *observation: torch.Tensor) -> torch.Tensor:
+        with torch.no_grad():
+            ctx = self.planner.encode(dict(zip(self.keys, observation)))
+            summary = pooled(ctx.tokens, ctx.mask)
+        return self.mlp(summary)  # (B, 1)
+
+
+def value_critic(planner, observation_keys: Sequence[str]):
+    """The critic as a TorchRL ``ValueOperator`` writing ``state_value`` (B, 1)."""
+    from torchrl.modules import ValueOperator
+
+    return ValueOperator(ValueHead(planner, observation_keys), in_keys=list(observation_keys))

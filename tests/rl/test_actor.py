@@ -1,6 +1,8 @@
-"""The ReinFlow actor: a TorchRL ProbabilisticActor over the flow planner's noisy chain.
-Before any update the PPO ratio is exactly 1; the loss's gradients reach the velocity
-field and the noise head; the deterministic sample is the planner's own noise-free plan."""
+"""The RL policies over the flow planner. The ReinFlow actor (a TorchRL ProbabilisticActor
+over the noisy chain): before any update the PPO ratio is exactly 1, the loss's gradients
+reach the velocity field and the noise head, the deterministic sample is the planner's
+own noise-free plan. The critic reads the shared encoder detached; DSRL steers the
+frozen planner's noise."""
 
 from __future__ import annotations
 
@@ -99,3 +101,38 @@ def test_the_deterministic_sample_is_the_noise_free_plan(setup):
 def test_bad_settings_are_named():
     with pytest.raises(ValueError, match=r"noise bounds \(0.3, 0.1\)"):
         NoiseHead(32, 4, (0.3, 0.1))
+
+
+def test_the_critic_reads_the_shared_encoder_detached(setup):
+    from coopdrive.rl.actor import value_critic
+
+    planner, _, td, keys = setup
+    critic = value_critic(planner, keys)
+    values = critic(td.clone())["state_value"]
+    assert values.shape == (5, 1)
+    values.sum().backward()
+    assert all(p.grad is None for p in planner.parameters())  # the critic's loss leaves the encoder alone
+    assert all(p.grad is not None for p in critic.module.mlp.parameters())
+
+
+def test_dsrl_steers_the_frozen_planners_noise(setup):
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    from coopdrive.rl.dsrl import dsrl_actor, plan_from_noise
+
+    planner, _, td, keys = setup
+    actor = dsrl_actor(planner, keys)
+    assert not any(p.requires_grad for p in planner.parameters())
+    with torch.no_grad():
+        out = actor(td.clone())
+    noise, lp = out["action"], out["action_log_prob"]
+    assert noise.shape == (5, planner.cfg.horizon, 2) and lp.shape == (5,)
+    batch = {k: td[k] for k in keys}
+    assert torch.equal(plan_from_noise(planner, batch, noise), planner.sample(batch, steps=20, noise=noise))
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        mean = actor(td.clone())["action"]
+    assert torch.equal(mean, torch.zeros_like(mean))  # the head starts at loc 0: the planner's own mean noise
+    # the log-probability is a policy over the noise only: its gradient reaches the head, not the planner
+    actor.get_dist(out).log_prob(noise).sum().backward()
+    head = actor.module[0].module.mlp
+    assert float(head[-1].weight.grad.abs().sum()) > 0

@@ -1,0 +1,76 @@
+"""The DSRL baseline (arXiv 2506.15799): RL steers the frozen planner's initial noise.
+
+The actor is an ordinary Gaussian policy over x_0 (B, H, 2), the noise the planner's
+deterministic Euler integration starts from; the planner itself is frozen, so RL can
+never damage the imitation policy, and can only reach plans the planner already makes
+from some noise. :func:`dsrl_actor` builds it as a TorchRL ``ProbabilisticActor``
+(loc and a bounded scale from the pooled context, the context encoder read detached);
+:func:`plan_from_noise` turns an action into the (B, H, 2) displacements [m] the
+environment takes.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import torch
+from torch import nn
+from torch.distributions import Independent, Normal
+
+from coopdrive.rl.actor import pooled
+
+SAMPLE_STEPS = 20  # the frozen planner plans with its imitation-time Euler steps
+SCALE_BOUNDS = (0.05, 1.0)  # std of the noise policy around its mean, in N(0, I) units
+
+
+class IndependentNormal(Independent):
+    """A diagonal Gaussian over (B, H, 2) with one log-probability per row; its
+    deterministic sample is the mean."""
+
+    def __init__(self, loc: torch.Tensor, scale: torch.Tensor):
+        super().__init__(Normal(loc, scale), 2)
+
+    @property
+    def deterministic_sample(self) -> torch.Tensor:
+        return self.mean
+
+
+class NoisePolicy(nn.Module):
+    """Observation -> (loc, scale) of a Gaussian over x_0, each (B, H, 2)."""
+
+    def __init__(self, planner, keys: Sequence[str], hidden: int = 64, bounds: tuple[float, float] = SCALE_BOUNDS):
+        super().__init__()
+        self.planner, self.keys, self.bounds = planner, tuple(keys), bounds
+        d, h = planner.cfg.d_model, planner.cfg.horizon
+        self.mlp = nn.Sequential(nn.Linear(d, hidden), nn.SiLU(), nn.Linear(hidden, 4 * h))
+        nn.init.zeros_(self.mlp[-1].weight)
+        nn.init.zeros_(self.mlp[-1].bias)  # starts at loc 0: the planner's own noise distribution, nearly
+
+    def forward(self, *observation: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        with torch.no_grad():
+            ctx = self.planner.encode(dict(zip(self.keys, observation)))
+            summary = pooled(ctx.tokens, ctx.mask)
+        out = self.mlp(summary).view(-1, self.planner.cfg.horizon, 4)
+        low, high = self.bounds
+        scale = low + (high - low) * torch.sigmoid(out[..., 2:])
+        return out[..., :2], scale
+
+
+def dsrl_actor(planner, observation_keys: Sequence[str]):
+    """A ``ProbabilisticActor`` writing ``action`` = x_0 (B, H, 2) and ``action_log_prob``;
+    the planner's parameters are frozen (``requires_grad = False``)."""
+    from tensordict.nn import InteractionType, TensorDictModule
+    from torchrl.modules import ProbabilisticActor
+
+    for p in planner.parameters():
+        p.requires_grad_(False)
+    params = TensorDictModule(NoisePolicy(planner, observation_keys), in_keys=list(observation_keys),
+                              out_keys=["loc", "scale"])
+    return ProbabilisticActor(params, in_keys=["loc", "scale"], out_keys=["action"],
+                              distribution_class=IndependentNormal, return_log_prob=True,
+                              default_interaction_type=InteractionType.RANDOM)
+
+
+def plan_from_noise(planner, batch: dict, noise: torch.Tensor, steps: int = SAMPLE_STEPS) -> torch.Tensor:
+    """(B, H, 2) displacements [m]: the frozen planner integrated from ``noise`` (B, H, 2)."""
+    return planner.sample(batch, steps=steps, noise=noise)
