@@ -39,8 +39,8 @@ def plan_tasks(store: SweepStore, cells: Sequence[Cell], seeds: Sequence[int], c
     tasks = []
     for cell in cells:
         done = store.done_seeds(cell)
-        todo = [s for s in seeds if s not in done]
-        tasks += [Task(cell, tuple(todo[i:i + chunk]), max_steps) for i in range(0, len(todo), chunk)]
+        missing = [s for s in seeds if s not in done]
+        tasks += [Task(cell, tuple(missing[i:i + chunk]), max_steps) for i in range(0, len(missing), chunk)]
     return tasks
 
 
@@ -50,12 +50,9 @@ _TEAM: tuple[str, object] | None = None
 
 def _init_worker() -> None:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    try:
-        import torch
+    import torch
 
-        torch.set_num_threads(1)  # a planner in each of W processes: one thread each
-    except ImportError:  # pragma: no cover - torch is a dependency
-        pass
+    torch.set_num_threads(1)  # a planner in each of W processes: one thread each
 
 
 def run_task(task: Task) -> tuple[Task, list[dict]]:
@@ -82,10 +79,10 @@ def run_cells(store: SweepStore, cells: Sequence[Cell], seeds: Sequence[int], *,
     from tqdm import tqdm
 
     tasks = plan_tasks(store, cells, seeds, chunk, max_steps)
-    todo = sum(len(t.seeds) for t in tasks)
+    to_run = sum(len(t.seeds) for t in tasks)
     total = len(cells) * len(seeds)
     start = time.perf_counter()
-    bar = tqdm(total=total, initial=total - todo, unit="ep", desc="sweep", disable=not progress, smoothing=0.05)
+    bar = tqdm(total=total, initial=total - to_run, unit="ep", desc="sweep", disable=not progress, smoothing=0.05)
     try:
         if workers == 1 or len(tasks) <= 1:
             _init_worker()
@@ -104,4 +101,4 @@ def run_cells(store: SweepStore, cells: Sequence[Cell], seeds: Sequence[int], *,
                     bar.update(len(records))
     finally:
         bar.close()
-    return {"episodes_run": todo, "episodes_on_disk": total - todo, "wall_s": time.perf_counter() - start}
+    return {"episodes_run": to_run, "episodes_on_disk": total - to_run, "wall_s": time.perf_counter() - start}
