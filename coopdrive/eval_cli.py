@@ -129,18 +129,13 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _rate(x: dict) -> str:
-    return f"{100 * x['rate']:.1f} [{100 * x['low']:.1f}, {100 * x['high']:.1f}]"
-
-
-def _share(x: dict) -> str:
-    if math.isnan(x["mean"]):
+def interval_text(x: dict, scale: float = 1.0, digits: int = 2) -> str:
+    """``value [low, high]`` of a summary entry (a rate or a mean), times ``scale``; ``-``
+    where the value is NaN (a share with nothing to divide)."""
+    v = x["rate"] if "rate" in x else x["mean"]
+    if math.isnan(v):
         return "-"
-    return f"{100 * x['mean']:.0f} [{100 * x['low']:.0f}, {100 * x['high']:.0f}]"
-
-
-def _mean(x: dict, digits: int = 2) -> str:
-    return f"{x['mean']:.{digits}f} [{x['low']:.{digits}f}, {x['high']:.{digits}f}]"
+    return f"{scale * v:.{digits}f} [{scale * x['low']:.{digits}f}, {scale * x['high']:.{digits}f}]"
 
 
 def format_table(rows: list[dict]) -> str:
@@ -152,10 +147,11 @@ def format_table(rows: list[dict]) -> str:
         bps = " ".join(f"{n}:{v['mean']:.0f} ({r['json_bytes_per_s'][n]['mean']:.0f})"
                        for n, v in r["bytes_per_s"].items()) or "-"
         share, age = r["delivered_share"], r["info_age_s"]
-        body.append((r["ego"], r["rsu"], _rate(r["collision"]), _rate(r["at_fault"]), _rate(r["arrived"]),
-                     _mean(r["route_completion"]), _mean(r["progress_m"], 1), _mean(r["jerk"]),
-                     _mean(r["lateral_accel"]), _mean(r["min_ttc_s"]), bps,
-                     f"{_share(share)} of {share['of']}", "-" if math.isnan(age["mean"]) else _mean(age)))
+        rates = [interval_text(r[k], 100, 1) for k in ("collision", "at_fault", "arrived")]
+        body.append((r["ego"], r["rsu"], *rates, interval_text(r["route_completion"]),
+                     interval_text(r["progress_m"], digits=1), interval_text(r["jerk"]),
+                     interval_text(r["lateral_accel"]), interval_text(r["min_ttc_s"]), bps,
+                     f"{interval_text(share, 100, 0)} of {share['of']}", interval_text(age)))
     widths = [max(len(c), *(len(b[i]) for b in body)) for i, c in enumerate(COLUMNS)]
     line = lambda cells: "  ".join(f"{c:<{w}}" for c, w in zip(cells, widths))  # noqa: E731
     first = rows[0]

@@ -201,13 +201,15 @@ def _record_run(out, command_line: str, run: dict) -> dict:
 
 def format_summary(doc: dict) -> str:
     """A short plain-text table of the cells: collision, bytes, delivered share."""
+    from coopdrive.sweep.report import condition_label
+
     lines = [f"{doc['kind']} sweep: {len(doc['cells'])} cells x {len(doc['seeds'])} episodes "
              f"(seeds {doc['seeds'][0]}..{doc['seeds'][-1]}); ran {doc['run']['episodes_run']} now, "
              f"{doc['run']['episodes_on_disk']} on disk, {doc['run']['wall_s']:.0f} s"]
     head = f"{'scenario':<26}{'rsu':<16}{'condition':<22}{'collision %':>13}{'B/s on air':>12}{'delivered %':>13}"
     lines += [head, "-" * len(head)]
     for s in doc["cells"]:
-        cond = "-" if s["rsu"] == "rsu-none" and s["axis"] == "budget" else f"{s['axis']} {s['value']:g}"
+        cond = condition_label(s)
         d = s["delivered_share"]["mean"]
         lines.append(f"{s['scenario']:<26}{s['rsu']:<16}{cond:<22}{100 * s['collision']['rate']:>13.1f}"
                      f"{s['air_bytes_per_s']['mean']:>12.0f}{'-' if d != d else f'{100 * d:.0f}':>13}")

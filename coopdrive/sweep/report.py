@@ -23,26 +23,24 @@ import math
 from pathlib import Path
 
 from coopdrive.data.atomic import atomic_write_text
+from coopdrive.eval_cli import interval_text
 from coopdrive.sweep.cells import AXES, SILENT_RSU
 
 CSV_COLUMNS = ("scenario", "ego", "rsu", "axis", "value", "episodes", "collision", "at_fault", "arrived",
                "route_completion", "progress_m", "min_ttc_s", "air_bytes_per_s", "air_json_bytes_per_s",
                "received_bytes_per_s", "delivered_share", "info_age_s")
-RATE_KEYS = ("collision", "at_fault", "arrived")
 
 
-def _ci(x: dict, scale: float = 1.0, digits: int = 1) -> str:
-    v = x.get("rate", x.get("mean"))
-    if v is None or math.isnan(v):
-        return "-"
-    return f"{scale * v:.{digits}f} [{scale * x['low']:.{digits}f}, {scale * x['high']:.{digits}f}]"
+def _value(x: dict) -> float:
+    """The figure of a summary entry: a rate's rate, a mean's mean."""
+    return x["rate"] if "rate" in x else x["mean"]
 
 
 def _csv_row(s: dict, pareto: set[str]) -> dict:
     row = {k: s[k] for k in ("scenario", "ego", "rsu", "axis", "value", "episodes")}
     for key in CSV_COLUMNS[6:]:
         x = s[key]
-        row[key] = x.get("rate", x.get("mean"))
+        row[key] = _value(x)
         row[f"{key}_low"], row[f"{key}_high"] = x["low"], x["high"]
     row["delivered_of"] = s["delivered_share"]["of"]
     row["pareto"] = s["key"] in pareto
@@ -74,53 +72,60 @@ def _paired_csv_rows(paired: list[dict]) -> list[dict]:
     return out
 
 
-def _condition(s: dict) -> str:
+def condition_label(s: dict) -> str:
+    """How a cell's condition reads in a table: ``150 B/s``, ``-`` for the silent policy, ``loss 0.3``."""
     if s["axis"] == "budget":
         return "-" if s["rsu"] == SILENT_RSU else f"{s['value']:g} B/s"
     return f"{s['axis']} {s['value']:g}"
 
 
+def _markdown(head: tuple[str, ...], rows: list[tuple[str, ...]]) -> list[str]:
+    return ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)] + ["| " + " | ".join(r) + " |" for r in rows]
+
+
+def _drive(x: dict) -> tuple[str, str, str]:
+    """Route completion, progress and min TTC of a summary (or paired differences)."""
+    return (interval_text(x["route_completion"], digits=3), interval_text(x["progress_m"], digits=1),
+            interval_text(x["min_ttc_s"], digits=2))
+
+
 def _cell_table(summaries: list[dict], pareto: set[str]) -> list[str]:
     head = ("RSU policy", "condition", "collision %", "at-fault %", "route compl.", "progress m", "min TTC s",
             "on air B/s (UPER)", "per RSU", "JSON B/s", "rx B/s per ego", "hidden delivered %", "info age s", "front")
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    rows = []
     for s in summaries:
         d = s["delivered_share"]
-        lines.append("| " + " | ".join((
-            s["rsu"], _condition(s), _ci(s["collision"], 100), _ci(s["at_fault"], 100),
-            _ci(s["route_completion"], digits=3), _ci(s["progress_m"]), _ci(s["min_ttc_s"], digits=2),
-            _ci(s["air_bytes_per_s"], digits=0),
-            " ".join(f"{n}: {v['mean']:.0f}" for n, v in s["bytes_per_s"].items()),
-            f"{s['air_json_bytes_per_s']['mean']:.0f}",
-            f"{s['received_bytes_per_s']['mean']:.0f}", f"{_ci(d, 100, 0)} of {d['of']}",
-            _ci(s["info_age_s"], digits=2), "yes" if s["key"] in pareto else "")) + " |")
-    return lines
+        rows.append((s["rsu"], condition_label(s), interval_text(s["collision"], 100, 1),
+                     interval_text(s["at_fault"], 100, 1), *_drive(s), interval_text(s["air_bytes_per_s"], digits=0),
+                     " ".join(f"{n}: {v['mean']:.0f}" for n, v in s["bytes_per_s"].items()),
+                     f"{s['air_json_bytes_per_s']['mean']:.0f}", f"{s['received_bytes_per_s']['mean']:.0f}",
+                     f"{interval_text(d, 100, 0)} of {d['of']}", interval_text(s["info_age_s"], digits=2),
+                     "yes" if s["key"] in pareto else ""))
+    return _markdown(head, rows)
 
 
-def _paired_table(rows: list[dict]) -> list[str]:
+def _paired_table(paired: list[dict]) -> list[str]:
     head = ("condition", "A", "B", "collisions A only / B only", "McNemar p", "at fault A only / B only",
             "McNemar p", "route compl. A-B", "progress m A-B", "min TTC s A-B")
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for p in rows:
+    rows = []
+    for p in paired:
         c, f = p["collision"], p["at_fault"]
         cond = f"{p['value']:g} B/s" if p["axis"] == "budget" else f"{p['axis']} {p['value']:g}"
-        lines.append("| " + " | ".join((
-            cond, p["a"], p["b"], f"{c['only_a']} / {c['only_b']}", f"{c['p_value']:.3f}",
-            f"{f['only_a']} / {f['only_b']}", f"{f['p_value']:.3f}",
-            _ci(p["route_completion"], digits=3), _ci(p["progress_m"]), _ci(p["min_ttc_s"], digits=2))) + " |")
-    return lines
+        rows.append((cond, p["a"], p["b"], f"{c['only_a']} / {c['only_b']}", f"{c['p_value']:.3f}",
+                     f"{f['only_a']} / {f['only_b']}", f"{f['p_value']:.3f}", *_drive(p)))
+    return _markdown(head, rows)
 
 
 def _per_ego_table(summaries: list[dict]) -> list[str]:
     head = ("RSU policy", "condition", "ego", "collision %", "route compl.", "rx B/s", "hidden delivered %")
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    rows = []
     for s in summaries:
         for ego, e in s.get("per_ego", {}).items():
             d = e["delivered_share"]
-            lines.append("| " + " | ".join((
-                s["rsu"], _condition(s), ego, _ci(e["collision"], 100), _ci(e["route_completion"], digits=3),
-                f"{e['received_bytes_per_s']['mean']:.0f}", f"{_ci(d, 100, 0)} of {d['of']}")) + " |")
-    return lines
+            rows.append((s["rsu"], condition_label(s), ego, interval_text(e["collision"], 100, 1),
+                         interval_text(e["route_completion"], digits=3), f"{e['received_bytes_per_s']['mean']:.0f}",
+                         f"{interval_text(d, 100, 0)} of {d['of']}"))
+    return _markdown(head, rows)
 
 
 def _errorbar(ax, xs, ys, los, his, **kw):
@@ -132,10 +137,6 @@ def _errorbar(ax, xs, ys, los, his, **kw):
 PANELS = (("collision", "episodes with a collision [%]"), ("at_fault", "episodes with an at-fault collision [%]"),
           ("delivered_share", "hidden users on the path delivered in time [%]"))
 MARKERS = "osD^vP*X"
-
-
-def _value(x: dict) -> float:
-    return x.get("rate", x.get("mean"))
 
 
 def _merged(points: list[dict]) -> list[tuple[float, list[dict]]]:
@@ -208,7 +209,7 @@ def robustness_figure(path: Path, scenario: str, summaries: list[dict]) -> None:
         for rsu in sorted({s["rsu"] for s in summaries}):
             pts = sorted((s for s in summaries if s["axis"] == axis and s["rsu"] == rsu), key=lambda s: s["value"])
             for i, key in enumerate(("collision", "delivered_share")):
-                vals = [(s["value"], 100 * s[key].get("rate", s[key].get("mean")), 100 * s[key]["low"],
+                vals = [(s["value"], 100 * _value(s[key]), 100 * s[key]["low"],
                          100 * s[key]["high"]) for s in pts]
                 vals = [v for v in vals if not math.isnan(v[1])]
                 if vals:
