@@ -37,7 +37,8 @@ class DeliveryProbe:
             kind, value = codec.decode(env.map_frame)
             self._map_json = codec.json_bytes(kind, value)
         self._truth: dict[str, dict[int, int]] = {}  # per RSU: objectID -> truth id of its track
-        self._message_truth: dict[int, tuple[object, np.ndarray]] = {}  # id(msg) -> (msg, truth ids)
+        # id(msg) -> (msg, [(truth id, measurement time or None)]): each received message, once
+        self._message_truth: dict[int, tuple[object, list]] = {}
 
     def after_reset(self) -> None:
         env = self.env
@@ -83,18 +84,22 @@ class DeliveryProbe:
             if t is not None and len(t):
                 self._truth[name].update(zip((t.ids % OBJECT_ID_MODULUS).tolist(), t.truth_id.tolist()))
 
-    def _message_truth_ids(self, msg) -> np.ndarray:
-        """(K,) the truth id of each object of a received SDSM (-1: a false alarm or an
-        unknown track), fixed the first time the message is seen: the tracks it was
-        written from are those of the step before."""
-        key = id(msg)
-        hit = self._message_truth.get(key)
+    def _message_users(self, msg, now_s: float, epoch) -> list[tuple[int, float]]:
+        """(truth id, measurement time [s]) of each object of a received SDSM that follows a
+        real road user, worked out the first time the message is seen: the tracks it was
+        written from are those of the step before, and its objects never change after.
+        A message with an incomplete time stamp is measured now (age 0, as the tokens take it)."""
+        hit = self._message_truth.get(id(msg))
         if hit is not None and hit[0] is msg:
-            return hit[1]
-        table = self._truth.get(self._rsu_of_source.get(msg.header.source_id, ""), {})
-        ids = np.array([table.get(int(o), -1) for o in msg.columns.object_id], dtype=np.int64)
-        self._message_truth[key] = (msg, ids)
-        return ids
+            users = hit[1]
+        else:
+            table = self._truth.get(self._rsu_of_source.get(msg.header.source_id, ""), {})
+            stamp = message_time_s(msg, epoch)
+            times = [None] * len(msg.columns.object_id) if stamp is None else \
+                (stamp + msg.columns.time_offset_s).tolist()
+            users = [(table[o], t) for o, t in zip(msg.columns.object_id, times) if table.get(o, -1) >= 0]
+            self._message_truth[id(msg)] = (msg, users)
+        return [(uid, now_s if t is None else t) for uid, t in users]
 
     def _observe(self, live) -> None:
         env = self.env
@@ -108,11 +113,8 @@ class DeliveryProbe:
             ob = env.onboard[name]
             held: dict[int, float] = {}
             for _, msg in ob.inbox:
-                stamp = message_time_s(msg, epoch)
-                measured = (np.full(len(msg.columns.object_id), env.world.time_s) if stamp is None
-                            else stamp + msg.columns.time_offset_s)
-                for uid, t in zip(self._message_truth_ids(msg).tolist(), measured.tolist()):
-                    if uid >= 0 and t > held.get(uid, -np.inf):
+                for uid, t in self._message_users(msg, env.world.time_s, epoch):
+                    if t > held.get(uid, -np.inf):
                         held[uid] = t
             self.logs[name].step(env.world.time_s, env.progress[name], snap.ids[others], snap.position[others],
                                  ob.visible[: len(snap)][others], held)
