@@ -27,7 +27,7 @@ from coopdrive.config import ConfigError, preset_names, preset_summary, read_tom
 # Modules that contribute sub-commands, in the order --help lists them.
 COMMAND_MODULES = (
     "coopdrive.cli", "coopdrive.demo", "coopdrive.eval_cli", "coopdrive.train_cli", "coopdrive.data.cli",
-    "coopdrive.v2x.cli", "coopdrive.sweep.cli",
+    "coopdrive.v2x.cli", "coopdrive.sweep.cli", "coopdrive.rl.cli",
 )
 EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE: what a shell reports for a reader that closed the pipe
 

@@ -46,9 +46,10 @@ import os
 import shutil
 import sys
 import time
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Mapping
+from typing import Any
 
 import torch
 from torch import nn
@@ -274,10 +275,15 @@ def _write_synced(path: Path, payload: bytes) -> None:
         os.fsync(f.fileno())
 
 
-def _write_json_atomic(path: Path, obj: Any) -> None:
+def write_bytes_atomic(path: Path, payload: bytes) -> None:
+    """Write ``path`` through a synced temporary file and a rename: a kill leaves the old file or the new."""
     tmp = path.with_name(path.name + ".tmp")
-    _write_synced(tmp, json.dumps(obj, indent=2).encode())
+    _write_synced(tmp, payload)
     os.replace(tmp, path)
+
+
+def write_json_atomic(path: Path, obj: Any) -> None:
+    write_bytes_atomic(path, json.dumps(obj, indent=2).encode())
 
 
 def _cpu(obj: Any) -> Any:
@@ -331,9 +337,9 @@ class MetricsLog:
     """metrics.csv: appended row by row; new columns (a loss part or validation metric seen
     for the first time) rewrite the file with the wider header."""
 
-    def __init__(self, path: Path, keep_until: int | None) -> None:
+    def __init__(self, path: Path, keep_until: int | None, columns: Sequence[str] = BASE_COLUMNS) -> None:
         self.path = path
-        self.columns = list(BASE_COLUMNS)
+        self.columns = list(columns)
         self.rows: list[dict[str, str]] = []
         if keep_until is not None and path.is_file():
             with open(path, newline="") as f:
@@ -364,7 +370,8 @@ class MetricsLog:
             csv.DictWriter(f, self.columns, restval="").writerow(text)
 
 
-def _tensorboard(path: Path):
+def tensorboard_writer(path: Path):
+    """A TensorBoard SummaryWriter on ``path``, or None when tensorboard is not installed."""
     try:
         from torch.utils.tensorboard import SummaryWriter
     except ImportError:  # the optional extra coopdrive[tensorboard]
@@ -574,7 +581,7 @@ def train(model: PlannerBase, data: Mapping[str, torch.Tensor], cfg: TrainConfig
         trainer.load_state(state)
     resumed_from = trainer.step
     log = MetricsLog(out / METRICS_FILE, keep_until=resumed_from if state is not None else None)
-    tb = _tensorboard(out / TB_DIR)
+    tb = tensorboard_writer(out / TB_DIR)
     bar = _Progress(cfg.steps, resumed_from, progress)
     start = time.perf_counter()
     window_start = start
@@ -631,7 +638,7 @@ def train(model: PlannerBase, data: Mapping[str, torch.Tensor], cfg: TrainConfig
                "data": trainer.fingerprint, "device": str(device), "steps": trainer.step,
                "finished": trainer.step == cfg.steps, "resumed_from": resumed_from,
                "seconds_this_run": seconds, "metrics": last, "paths": paths}
-    _write_json_atomic(out / TRAIN_JSON, summary)
+    write_json_atomic(out / TRAIN_JSON, summary)
     trainer.ema.model.eval()
     return TrainResult(steps=trainer.step, metrics=last, out_dir=out, planner=out / PLANNER_DIR,
                        state=out / STATE_DIR, metrics_csv=out / METRICS_FILE, train_json=out / TRAIN_JSON,

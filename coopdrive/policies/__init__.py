@@ -8,7 +8,7 @@ lock-step (:mod:`.lockstep` steps them, in this process or in workers). Policies
 above the environment: the env never imports them.
 """
 
-from coopdrive.policies import ego, expert, omniv2x_ego, rsu  # noqa: F401  (registers the built-in policies)
+from coopdrive.policies import ego, expert, learned_rsu, omniv2x_ego, rsu  # noqa: F401  (registers the built-in policies)
 from coopdrive.policies.registry import POLICIES, load_agent_spec, make_agent, policy_names, register
 
 __all__ = ["POLICIES", "load_agent_spec", "make_agent", "policy_names", "register"]

@@ -23,7 +23,7 @@ Chains live in the planner's normalised units; :func:`plan_of` turns one into th
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import torch
 from torch import nn
@@ -87,15 +87,15 @@ class ReinFlowChain(Distribution):
 
     ``tokens`` (B, L, D) and ``mask`` (B, L) are the encoded context, ``sigma`` (B, K)
     the per-step noise scales; ``planner`` is the FlowPlanner whose velocity field steps
-    the chain.
+    the chain; ``scale`` divides the log-probability (1 = the exact one).
     """
 
     arg_constraints: dict = {}
     has_rsample = False
 
-    def __init__(self, tokens: torch.Tensor, mask: torch.Tensor, sigma: torch.Tensor, planner,
+    def __init__(self, tokens: torch.Tensor, mask: torch.Tensor, sigma: torch.Tensor, planner, scale: float = 1.0,
                  validate_args: bool | None = None):
-        self.tokens, self.mask, self.sigma, self.planner = tokens, mask, sigma, planner
+        self.tokens, self.mask, self.sigma, self.planner, self.scale = tokens, mask, sigma, planner, float(scale)
         self.steps = check_steps(int(sigma.shape[-1]))
         super().__init__(batch_shape=tokens.shape[:1], event_shape=(self.steps + 1, planner.cfg.horizon, 2),
                          validate_args=False if validate_args is None else validate_args)
@@ -116,16 +116,24 @@ class ReinFlowChain(Distribution):
             chain, _ = stochastic_euler(self._step_velocity(plan), x0, self.steps, self.sigma[:, :, None, None])
         return chain  # (B, K+1, H, 2)
 
+    def velocities(self, chain: torch.Tensor) -> torch.Tensor:
+        """(B, K, H, 2) the velocity field at the chain's first K states, each at its t_k,
+        in one batched pass (with gradients)."""
+        B, K = chain.shape[0], chain.shape[1] - 1
+        return self.planner.velocity(chain[:, :-1], self.planner.condition(time_grid(K, chain.device).repeat(B)),
+                                     self._plan())
+
     def log_prob(self, chain: torch.Tensor) -> torch.Tensor:
         """(B,) the exact log-probability of stored chains, with gradients to the velocity
-        field, the context encoder and the noise head."""
+        field, the context encoder and the noise head; divided by ``scale`` (see
+        :func:`reinflow_actor`)."""
         plan = self._plan()
 
         def all_steps(x: torch.Tensor) -> torch.Tensor:  # x (B, K, H, 2), state k at t_k
             B, K = x.shape[:2]
             return self.planner.velocity(x, self.planner.condition(time_grid(K, x.device).repeat(B)), plan)
 
-        return chain_log_prob(all_steps, chain, self.sigma[:, :, None, None]).sum(dim=1)
+        return chain_log_prob(all_steps, chain, self.sigma[:, :, None, None]).sum(dim=1) / self.scale
 
     @property
     def deterministic_sample(self) -> torch.Tensor:
@@ -149,11 +157,29 @@ def plan_of(planner, chain: torch.Tensor) -> torch.Tensor:
     return planner.normalizer.denormalize(chain[:, -1])
 
 
+class ChainToAction(nn.Module):
+    """Chains (B, K+1, H, 2) -> the env's action, their plans [m] clamped to the action box
+    ``low``..``high`` (H, 2). The chain stays the policy's action; this is the env's view of it."""
+
+    def __init__(self, planner, low: torch.Tensor, high: torch.Tensor):
+        super().__init__()
+        self.planner = planner
+        self.register_buffer("low", torch.as_tensor(low, dtype=torch.float32))
+        self.register_buffer("high", torch.as_tensor(high, dtype=torch.float32))
+
+    def forward(self, chain: torch.Tensor) -> torch.Tensor:
+        return torch.maximum(torch.minimum(plan_of(self.planner, chain), self.high), self.low)
+
+
 def reinflow_actor(planner, observation_keys: Sequence[str], steps: int = FINE_TUNE_STEPS,
-                   bounds: tuple[float, float] = SIGMA_BOUNDS):
+                   bounds: tuple[float, float] = SIGMA_BOUNDS, per_dimension: bool = False):
     """The planner as a TorchRL ``ProbabilisticActor`` over the tensordict entries
     ``observation_keys`` (the planner's batch keys: camera, nav, v2x, ...). Writes
-    ``action`` (the chain) and ``action_log_prob``; its noise head is ``actor.noise_head``.
+    ``chain`` (B, K+1, H, 2) and ``chain_log_prob``; its noise head is ``actor.noise_head``.
+
+    ``per_dimension`` divides the log-probability by the K x H x 2 dimensions of the
+    noisy steps, as ReinFlow does, so a PPO clip reads as a per-dimension ratio; the
+    ratio before an update is exactly 1 either way.
 
     It samples unless told otherwise: under ``set_exploration_type(DETERMINISTIC)`` it
     writes the noise-free chain (:attr:`ReinFlowChain.deterministic_sample`)."""
@@ -163,11 +189,29 @@ def reinflow_actor(planner, observation_keys: Sequence[str], steps: int = FINE_T
     head = NoiseHead(planner.cfg.d_model, steps, bounds)
     params = TensorDictModule(ChainParameters(planner, head, observation_keys), in_keys=list(observation_keys),
                               out_keys=["tokens", "mask", "sigma"])
-    actor = ProbabilisticActor(params, in_keys=["tokens", "mask", "sigma"], out_keys=["action"],
-                               distribution_class=ReinFlowChain, distribution_kwargs={"planner": planner},
+    scale = steps * planner.cfg.horizon * 2 if per_dimension else 1
+    actor = ProbabilisticActor(params, in_keys=["tokens", "mask", "sigma"], out_keys=["chain"],
+                               distribution_class=ReinFlowChain,
+                               distribution_kwargs={"planner": planner, "scale": scale},
                                return_log_prob=True, default_interaction_type=InteractionType.RANDOM)
     actor.noise_head = head
     return actor
+
+
+def anchor_kl(dist: ReinFlowChain, reference, observation: dict, chain: torch.Tensor) -> torch.Tensor:
+    """() the KL divergence from the policy's chain steps to the imitation planner's
+    (``reference``, frozen), per step dimension, along the stored chains (B, K+1, H, 2).
+
+    Each step is Gaussian with the same sigma_k under both, so its KL is exactly
+    ||mu - mu_ref||^2 / (2 sigma_k^2) with mu = x_k + v(x_k, t_k) / K: the anchor pulls the
+    velocity field back to the imitation one where RL has moved it, and nowhere else.
+    """
+    K = chain.shape[1] - 1
+    with torch.no_grad():
+        ctx = reference.encode(observation)
+        ref = ReinFlowChain(ctx.tokens, ctx.mask, dist.sigma, reference).velocities(chain)
+    gap = (dist.velocities(chain) - ref) / K  # (B, K, H, 2) difference of the step means
+    return (gap.square() / (2 * dist.sigma.detach()[:, :, None, None].square())).mean()
 
 
 class ValueHead(nn.Module):

@@ -6,12 +6,12 @@ never damage the imitation policy, and can only reach plans the planner already 
 from some noise. :func:`dsrl_actor` builds it as a TorchRL ``ProbabilisticActor``
 (loc and a bounded scale from the pooled context, the context encoder read detached);
 :func:`plan_from_noise` turns an action into the (B, H, 2) displacements [m] the
-environment takes.
+environment takes (:class:`NoiseToAction` is the same as a module).
 """
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import torch
 from torch import nn
@@ -57,7 +57,7 @@ class NoisePolicy(nn.Module):
 
 
 def dsrl_actor(planner, observation_keys: Sequence[str]):
-    """A ``ProbabilisticActor`` writing ``action`` = x_0 (B, H, 2) and ``action_log_prob``;
+    """A ``ProbabilisticActor`` writing ``noise`` = x_0 (B, H, 2) and ``noise_log_prob``;
     the planner's parameters are frozen (``requires_grad = False``)."""
     from tensordict.nn import InteractionType, TensorDictModule
     from torchrl.modules import ProbabilisticActor
@@ -66,7 +66,7 @@ def dsrl_actor(planner, observation_keys: Sequence[str]):
         p.requires_grad_(False)
     params = TensorDictModule(NoisePolicy(planner, observation_keys), in_keys=list(observation_keys),
                               out_keys=["loc", "scale"])
-    return ProbabilisticActor(params, in_keys=["loc", "scale"], out_keys=["action"],
+    return ProbabilisticActor(params, in_keys=["loc", "scale"], out_keys=["noise"],
                               distribution_class=IndependentNormal, return_log_prob=True,
                               default_interaction_type=InteractionType.RANDOM)
 
@@ -74,3 +74,21 @@ def dsrl_actor(planner, observation_keys: Sequence[str]):
 def plan_from_noise(planner, batch: dict, noise: torch.Tensor, steps: int = SAMPLE_STEPS) -> torch.Tensor:
     """(B, H, 2) displacements [m]: the frozen planner integrated from ``noise`` (B, H, 2)."""
     return planner.sample(batch, steps=steps, noise=noise)
+
+
+class NoiseToAction(nn.Module):
+    """(observation, noise) -> the env's action: the frozen planner's plan from that noise
+    with ``steps`` Euler steps, clamped to the action box ``low``..``high`` (H, 2)."""
+
+    def __init__(self, planner, keys: Sequence[str], low: torch.Tensor, high: torch.Tensor,
+                 steps: int = SAMPLE_STEPS):
+        super().__init__()
+        self.planner, self.keys, self.steps = planner, tuple(keys), int(steps)
+        self.register_buffer("low", torch.as_tensor(low, dtype=torch.float32))
+        self.register_buffer("high", torch.as_tensor(high, dtype=torch.float32))
+
+    def forward(self, *inputs: torch.Tensor) -> torch.Tensor:
+        *observation, noise = inputs
+        with torch.no_grad():
+            plan = plan_from_noise(self.planner, dict(zip(self.keys, observation)), noise, self.steps)
+        return torch.maximum(torch.minimum(plan, self.high), self.low)

@@ -13,10 +13,10 @@ import pytest
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "omniv2x"))
-import omniv2x  # noqa: E402
-from omniv2x_fixtures import make_batch, randomize, tiny_config  # noqa: E402
+from omniv2x_fixtures import make_batch, randomize, tiny_config
 
-from coopdrive.rl.actor import NoiseHead, ReinFlowChain, plan_of, reinflow_actor  # noqa: E402
+import omniv2x
+from coopdrive.rl.actor import NoiseHead, ReinFlowChain, plan_of, reinflow_actor
 
 
 @pytest.fixture
@@ -36,7 +36,7 @@ def setup():
 def test_a_rollout_stores_the_chain_and_its_log_prob(setup):
     planner, actor, td, _ = setup
     out = actor(td.clone())
-    chain, lp, sigma = out["action"], out["action_log_prob"], out["sigma"]
+    chain, lp, sigma = out["chain"], out["chain_log_prob"], out["sigma"]
     assert chain.shape == (5, 5, planner.cfg.horizon, 2) and lp.shape == (5,) and torch.isfinite(lp).all()
     assert torch.all((sigma >= 0.10) & (sigma <= 0.24)) and torch.allclose(sigma, torch.full_like(sigma, 0.17))
     assert plan_of(planner, chain).shape == (5, planner.cfg.horizon, 2)
@@ -50,12 +50,12 @@ def test_the_ppo_ratio_is_exactly_one_before_the_first_update(setup):
         data = actor(td.clone())
     data["advantage"] = torch.randn(5, 1, generator=torch.Generator().manual_seed(3))
     loss = ClipPPOLoss(actor, None, clip_epsilon=0.01, entropy_bonus=False)
-    loss.set_keys(action="action", sample_log_prob="action_log_prob", advantage="advantage")
+    loss.set_keys(action="chain", sample_log_prob="chain_log_prob", advantage="advantage")
     out = loss(data)
     assert float(out["kl_approx"]) == 0.0 and float(out["clip_fraction"]) == 0.0
     assert torch.equal(out["loss_objective"], -data["advantage"].mean())
     # the re-scored log-probability is the stored one, bit for bit
-    assert torch.equal(actor.get_dist(data).log_prob(data["action"]), data["action_log_prob"])
+    assert torch.equal(actor.get_dist(data).log_prob(data["chain"]), data["chain_log_prob"])
 
 
 def test_the_loss_reaches_the_velocity_field_and_the_noise_head(setup):
@@ -66,7 +66,7 @@ def test_the_loss_reaches_the_velocity_field_and_the_noise_head(setup):
         data = actor(td.clone())
     data["advantage"] = torch.ones(5, 1)
     loss = ClipPPOLoss(actor, None, clip_epsilon=0.01, entropy_bonus=False)
-    loss.set_keys(action="action", sample_log_prob="action_log_prob", advantage="advantage")
+    loss.set_keys(action="chain", sample_log_prob="chain_log_prob", advantage="advantage")
     loss(data)["loss_objective"].backward()
     velocity_grads = [p.grad for p in planner.blocks.parameters() if p.grad is not None]
     assert velocity_grads and any(float(g.abs().sum()) > 0 for g in velocity_grads)
@@ -78,12 +78,12 @@ def test_exploration_type_picks_sampled_or_noise_free_chains(setup):
     from torchrl.envs.utils import ExplorationType, set_exploration_type
 
     _, actor, td, _ = setup
-    sampled = actor(td.clone())["action"]
+    sampled = actor(td.clone())["chain"]
     assert not torch.equal(sampled[:, 0], torch.zeros_like(sampled[:, 0]))  # x_0 drawn from N(0, I)
     with set_exploration_type(ExplorationType.DETERMINISTIC):
-        fixed = actor(td.clone())["action"]
+        fixed = actor(td.clone())["chain"]
     assert torch.equal(fixed[:, 0], torch.zeros_like(fixed[:, 0]))
-    assert not torch.equal(fixed, actor(td.clone())["action"])  # sampling is back outside the context
+    assert not torch.equal(fixed, actor(td.clone())["chain"])  # sampling is back outside the context
 
 
 def test_the_deterministic_sample_is_the_noise_free_plan(setup):
@@ -125,12 +125,12 @@ def test_dsrl_steers_the_frozen_planners_noise(setup):
     assert not any(p.requires_grad for p in planner.parameters())
     with torch.no_grad():
         out = actor(td.clone())
-    noise, lp = out["action"], out["action_log_prob"]
+    noise, lp = out["noise"], out["noise_log_prob"]
     assert noise.shape == (5, planner.cfg.horizon, 2) and lp.shape == (5,)
     batch = {k: td[k] for k in keys}
     assert torch.equal(plan_from_noise(planner, batch, noise), planner.sample(batch, steps=20, noise=noise))
     with set_exploration_type(ExplorationType.DETERMINISTIC):
-        mean = actor(td.clone())["action"]
+        mean = actor(td.clone())["noise"]
     assert torch.equal(mean, torch.zeros_like(mean))  # the head starts at loc 0: the planner's own mean noise
     # the log-probability is a policy over the noise only: its gradient reaches the head, not the planner
     actor.get_dist(out).log_prob(noise).sum().backward()
