@@ -58,6 +58,13 @@ class Context(NamedTuple):
     lane_tokens: torch.Tensor | None  # (B, Nl, D) encoder output, for the reconstruction loss
 
 
+def pool_tokens(tokens: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """(B, D) the mean of the real context tokens (B, L, D) under ``mask`` (B, L): one
+    summary of the context (what an RL head reads)."""
+    w = mask.to(tokens.dtype).unsqueeze(-1)  # (B, L, 1)
+    return (tokens * w).sum(dim=1) / w.sum(dim=1).clamp(min=1.0)
+
+
 def _require(ok: bool, message: str) -> None:
     if not ok:
         raise ValueError(f"planner batch: {message}")

@@ -8,7 +8,7 @@ max over egos, how the track relates to each ego: its offset and relative veloci
 that ego's heading frame, and how close it comes to the ego's route ahead.
 
 ``learned`` (agents preset ``rsu-learned``'s policy) loads a scorer trained by
-``coopdrive rl --preset rsu-ppo``: ``params.checkpoint`` is the run's ``rsu/`` folder.
+``coopdrive rl --preset ppo-rsu``: ``params.checkpoint`` is the run's ``rsu/`` folder.
 It acts with the mean score (no exploration noise).
 """
 
@@ -123,7 +123,7 @@ def load_scorer(folder: str | Path):
     weights = folder / SCORER_WEIGHTS
     if not (folder / SCORER_CONFIG).is_file() or not weights.is_file():
         raise ConfigError(f"learned RSU: no scorer in {folder} (expected {SCORER_CONFIG} and {SCORER_WEIGHTS}; "
-                          f"train one with coopdrive rl --preset rsu-ppo and give its OUT/rsu folder)")
+                          f"train one with coopdrive rl --preset ppo-rsu and give its OUT/rsu folder)")
     stat = weights.stat()
     return _load_scorer(str(folder), (stat.st_mtime_ns, stat.st_size))
 

@@ -7,7 +7,7 @@ ego context: no route, no speed, no ground truth. Its batch is built by
 training item from a logged row, and a plan is the planner's 6 step-wise displacements
 [m] in the ego frame, sampled with ``steps`` Euler steps from noise drawn from the
 policy's own generator (seeded from ``reset(rng)``: the same episode seed, the same
-plans).
+plans), or, with ``params.noise_policy``, from the mean of a DSRL run's noise policy.
 
 ``PolicyTeam`` plans every ego of a step in one batched forward
 (:meth:`Omniv2xEgo.plan_batch`); each ego's noise still comes from its own generator,
@@ -46,6 +46,7 @@ class Omniv2xParams:
     checkpoint: str = ""  # a planner folder (config.json + model.safetensors); "" = the shipped one
     steps: int = 20  # [1] Euler steps per plan
     noise_scale: float = 1.0  # [1] scale of the flow's starting noise; 0 = the same plan for the same input
+    noise_policy: str = ""  # a coopdrive rl --preset dsrl run folder: start from its noise policy's mean instead
     v2x: bool = True  # give it obs["v2x"]; False: the same weights with the V2X context left out
     map: bool = True  # give it the MAP lanes, if its checkpoint was trained with them (use_map)
     device: str = "cpu"  # torch device it runs on ("cpu", "cuda", "cuda:1", ...)
@@ -92,6 +93,23 @@ def load_ego_planner(params: Omniv2xParams):
     return model
 
 
+@functools.lru_cache(maxsize=8)
+def _cached_noise_policy(run: str, stamp: tuple[int, int], model):
+    from coopdrive.policies.noise_policy import load_noise_policy
+
+    return load_noise_policy(run, model)
+
+
+def load_dsrl_noise(run: str, model):
+    """A DSRL run's noise policy over ``model``, loaded once per process, run and planner
+    (read again when the run rewrites it)."""
+    from coopdrive.policies.noise_policy import WEIGHTS_FILE
+
+    file = Path(run).expanduser() / WEIGHTS_FILE
+    stat = file.stat() if file.is_file() else None
+    return _cached_noise_policy(run, (stat.st_mtime_ns, stat.st_size) if stat else (0, 0), model)
+
+
 @register("ego", "omniv2x", Omniv2xParams)
 class Omniv2xEgo:
     """The OmniV2X planner on the ego's observation (see the module docstring)."""
@@ -101,6 +119,7 @@ class Omniv2xEgo:
     def __init__(self, params: Omniv2xParams = Omniv2xParams()):
         self.params = params
         self.model = load_ego_planner(params)
+        self.noise_policy = load_dsrl_noise(params.noise_policy, self.model) if params.noise_policy else None
         self.use_map = bool(params.map and self.model.cfg.use_map)
         self.generator = None  # torch.Generator, made by reset
 
@@ -157,7 +176,10 @@ class Omniv2xEgo:
         model = first.model
         batch = collate([p.inputs(obs) for p, obs in zip(policies, obs_list)], first.params.device)
         kwargs = {}
-        if isinstance(model, FlowPlanner):  # each ego's starting noise from its own generator
+        if isinstance(model, FlowPlanner) and first.noise_policy is not None:  # DSRL: the noise RL chose
+            with torch.no_grad():
+                kwargs["noise"] = first.noise_policy.mean(batch)
+        elif isinstance(model, FlowPlanner):  # each ego's starting noise from its own generator
             kwargs["noise"] = first.params.noise_scale * torch.cat(
                 [torch.randn((1, model.cfg.horizon, 2), generator=p.generator) for p in policies])
         disp = model.sample(batch, steps=first.params.steps, **kwargs)  # (B, 6, 2) m

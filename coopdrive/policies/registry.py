@@ -90,7 +90,8 @@ def load_agent_spec(name_or_path: str, overrides: Sequence[str] = ()) -> Any:
     data = read_toml(path)
     role, policy = data.get("role"), data.get("policy")
     if role not in ROLES:
-        hint = "; a role = 'train' preset is a training recipe for coopdrive train --recipe" if role == "train" else ""
+        hint = {"train": "; a role = 'train' preset is a training recipe for coopdrive train --recipe",
+                "rl": "; a role = 'rl' preset is an RL setting for coopdrive rl --preset"}.get(role, "")
         raise ConfigError(f"{path}: role={role!r} is not allowed; expected one of {', '.join(ROLES)}{hint}")
     if (role, policy) not in POLICIES:
         raise ConfigError(

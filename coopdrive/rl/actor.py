@@ -29,6 +29,7 @@ import torch
 from torch import nn
 from torch.distributions import Distribution
 
+from omniv2x.context import pool_tokens
 from omniv2x.sampling import chain_log_prob, check_steps, stochastic_euler, time_grid
 
 FINE_TUNE_STEPS = 4  # Euler steps of the stochastic chain (ReinFlow's setting; the planner samples with 20)
@@ -59,12 +60,6 @@ class NoiseHead(nn.Module):
         return self.low + (self.high - self.low) * torch.sigmoid(self.out(h).squeeze(-1))  # (B, K)
 
 
-def pooled(tokens: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-    """(B, D) the mean of the real context tokens (B, L, D) under ``mask`` (B, L)."""
-    w = mask.to(tokens.dtype).unsqueeze(-1)  # (B, L, 1)
-    return (tokens * w).sum(dim=1) / w.sum(dim=1).clamp(min=1.0)
-
-
 class ChainParameters(nn.Module):
     """Observation tensors (in ``keys`` order) -> the chain distribution's parameters:
     context tokens (B, L, D), their mask (B, L) and the noise scales (B, K).
@@ -79,7 +74,7 @@ class ChainParameters(nn.Module):
 
     def forward(self, *observation: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         ctx = self.planner.encode(dict(zip(self.keys, observation)))
-        return ctx.tokens, ctx.mask, self.head(pooled(ctx.tokens.detach(), ctx.mask))
+        return ctx.tokens, ctx.mask, self.head(pool_tokens(ctx.tokens.detach(), ctx.mask))
 
 
 class ReinFlowChain(Distribution):
@@ -233,7 +228,7 @@ class ValueHead(nn.Module):
     def forward(self, *observation: torch.Tensor) -> torch.Tensor:
         with torch.no_grad():
             ctx = self.planner.encode(dict(zip(self.keys, observation)))
-            summary = pooled(ctx.tokens, ctx.mask)
+            summary = pool_tokens(ctx.tokens, ctx.mask)
         return self.mlp(summary)  # (B, 1)
 
 

@@ -2,10 +2,10 @@
 
     coopdrive rl --init runs/finetune --scenario intersection-occluded --rsu risk \\
         --steps 40000 --out runs/rl
-    coopdrive rl --preset rsu-ppo --scenario intersection-occluded --steps 20000 --out runs/rsu
+    coopdrive rl --preset ppo-rsu --scenario intersection-occluded --steps 20000 --out runs/rsu
 
 The preset (``--preset``, default ``reinflow``; ``dsrl`` steers the frozen planner's
-noise instead; ``rsu-ppo`` trains the RSU's communication policy against a frozen ego)
+noise instead; ``ppo-rsu`` trains the RSU's communication policy against a frozen ego)
 holds the reward weights, the worlds and the PPO settings. Rerunning the
 same command resumes the run in ``--out``.
 """
@@ -29,15 +29,15 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         "planner's starting noise. Writes OUT/planner (an omniv2x checkpoint), metrics.csv, tb/ and "
         "state/; rerunning the same command resumes.")
     p.add_argument("--init", metavar="RUN", help="the imitation run (or planner folder) the ego starts from "
-                   "(default: the shipped planner; not with --preset rsu-ppo)")
+                   "(default: the shipped planner; not with --preset ppo-rsu)")
     p.add_argument("--scenario", type=scenario, default="intersection-occluded",
                    help="scenario preset or TOML path (default intersection-occluded)")
     p.add_argument("--rsu", help="RSU policy preset the worlds' RSUs follow while the ego learns (default risk; "
-                   "not with --preset rsu-ppo, where the RSU is the learner)")
+                   "not with --preset ppo-rsu, where the RSU is the learner)")
     p.add_argument("--steps", type=integer(1), required=True,
                    help="env steps to train for, over all worlds (rounded up to whole iterations)")
     p.add_argument("--out", required=True, help="run folder (planner/, metrics.csv, tb/, state/, rl.json)")
-    p.add_argument("--preset", default="reinflow", help="RL preset: reinflow, dsrl, rsu-ppo (agents/*.toml "
+    p.add_argument("--preset", default="reinflow", help="RL preset: reinflow, dsrl, ppo-rsu (agents/*.toml "
                    "with role = 'rl') or a TOML path (default reinflow)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="preset override, e.g. ppo.clip_epsilon=0.02 or env.num_envs=4 (repeatable)")

@@ -4,7 +4,8 @@ The actor is an ordinary Gaussian policy over x_0 (B, H, 2), the noise the plann
 deterministic Euler integration starts from; the planner itself is frozen, so RL can
 never damage the imitation policy, and can only reach plans the planner already makes
 from some noise. :func:`dsrl_actor` builds it as a TorchRL ``ProbabilisticActor``
-(loc and a bounded scale from the pooled context, the context encoder read detached);
+(:class:`~coopdrive.policies.noise_policy.NoisePolicy`: loc and a bounded scale from
+the pooled context, the context encoder read detached);
 :func:`plan_from_noise` turns an action into the (B, H, 2) displacements [m] the
 environment takes (:class:`NoiseToAction` is the same as a module).
 """
@@ -17,10 +18,9 @@ import torch
 from torch import nn
 from torch.distributions import Independent, Normal
 
-from coopdrive.rl.actor import pooled
+from coopdrive.policies.noise_policy import NoisePolicy
 
 SAMPLE_STEPS = 20  # the frozen planner plans with its imitation-time Euler steps
-SCALE_BOUNDS = (0.05, 1.0)  # std of the noise policy around its mean, in N(0, I) units
 
 
 class IndependentNormal(Independent):
@@ -33,27 +33,6 @@ class IndependentNormal(Independent):
     @property
     def deterministic_sample(self) -> torch.Tensor:
         return self.mean
-
-
-class NoisePolicy(nn.Module):
-    """Observation -> (loc, scale) of a Gaussian over x_0, each (B, H, 2)."""
-
-    def __init__(self, planner, keys: Sequence[str], hidden: int = 64, bounds: tuple[float, float] = SCALE_BOUNDS):
-        super().__init__()
-        self.planner, self.keys, self.bounds = planner, tuple(keys), bounds
-        d, h = planner.cfg.d_model, planner.cfg.horizon
-        self.mlp = nn.Sequential(nn.Linear(d, hidden), nn.SiLU(), nn.Linear(hidden, 4 * h))
-        nn.init.zeros_(self.mlp[-1].weight)
-        nn.init.zeros_(self.mlp[-1].bias)  # starts at loc 0: the planner's own noise distribution, nearly
-
-    def forward(self, *observation: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        with torch.no_grad():
-            ctx = self.planner.encode(dict(zip(self.keys, observation)))
-            summary = pooled(ctx.tokens, ctx.mask)
-        out = self.mlp(summary).view(-1, self.planner.cfg.horizon, 4)
-        low, high = self.bounds
-        scale = low + (high - low) * torch.sigmoid(out[..., 2:])
-        return out[..., :2], scale
 
 
 def dsrl_actor(planner, observation_keys: Sequence[str]):

@@ -28,10 +28,13 @@ The run folder:
     planner/        the fine-tuned planner (reinflow; an omniv2x checkpoint: evaluate it
                     with --ego-set params.checkpoint=OUT/planner params.steps=4
                     params.noise_scale=0), or the frozen one (dsrl)
-    policy.safetensors   every trained module (noise head / noise policy, critic)
+    rsu/, rsu-learned.toml   (rsu) the learned scorer, and an RSU agent preset naming it:
+                    --rsu OUT/rsu-learned.toml in coopdrive eval and coopdrive sweep
+    policy.safetensors   every trained module (noise head / noise policy / scorer, critic)
     state/          what resuming needs (weights, optimiser, torch generator, counters),
                     replaced atomically as in ``coopdrive train``
     metrics.csv     one row per iteration; tb/ the same as TensorBoard events
+    curves.png      return, collision rate and route completion against frames
     rl.json         the command's settings and the final summary
 
 Resuming continues the same run: the weights, the optimiser, the torch generator, the
@@ -66,6 +69,7 @@ RSU_PRESET = "rsu-learned.toml"  # an RSU agent preset naming it
 POLICY_FILE = "policy.safetensors"
 METRICS_FILE = "metrics.csv"
 SUMMARY_FILE = "rl.json"
+CURVES_FILE = "curves.png"
 
 
 @dataclass(frozen=True)
@@ -451,7 +455,14 @@ def _finish(out: Path, agent, summary: dict, iteration: int, frames: int, episod
             say: Callable[[str], None]) -> dict[str, Any]:
     from omniv2x.train import write_json_atomic
 
+    from coopdrive.rl.curves import plot_curves
+
     summary.update({"iterations": iteration, "frames": frames, **episodes, "policy": str(out / POLICY_FILE)})
+    run = summary["settings"]["run"]
+    title = f"{agent.preset.method} on {run['scenario']}"
+    curves = plot_curves(out / METRICS_FILE, out / CURVES_FILE, title) if (out / METRICS_FILE).is_file() else None
+    if curves is not None:
+        summary["curves"] = str(curves)
     if agent.preset.learns_rsu:
         summary["rsu_preset"] = str(out / RSU_PRESET)
     else:

@@ -52,13 +52,31 @@ def test_a_tiny_rl_run_writes_a_planner_that_rl_moved(tmp_path):
     policy = load_file(tmp_path / "policy.safetensors")
     assert any(k.startswith("noise_head.") for k in policy) and any(k.startswith("critic.") for k in policy)
     assert json.loads((tmp_path / "rl.json").read_text())["frames"] == 16
+    assert (tmp_path / "curves.png").stat().st_size > 0
+
+
+def test_a_tiny_dsrl_run_leaves_the_planner_and_trains_its_noise(tmp_path):
+    from safetensors.torch import load_file
+
+    from coopdrive.policies import make_agent
+    from coopdrive.policies.omniv2x_ego import SHIPPED_CHECKPOINT
+
+    done = _rl("--preset", "dsrl", "--steps", "16", "--out", str(tmp_path), *TINY)
+    assert done.returncode == 0, done.stderr
+    kept = load_file(tmp_path / "planner" / "model.safetensors")
+    shipped = load_file(SHIPPED_CHECKPOINT / "model.safetensors")
+    assert all(torch.equal(kept[k], shipped[k]) for k in shipped)  # DSRL never touches the planner
+    policy = load_file(tmp_path / "policy.safetensors")
+    assert any(k.startswith("noise_policy.") and float(v.abs().sum()) > 0 for k, v in policy.items())
+    ego = make_agent("omniv2x", role="ego", overrides=(f"params.noise_policy={tmp_path}", "params.steps=4"))
+    assert ego.noise_policy is not None
 
 
 def test_a_tiny_rsu_run_writes_an_rsu_preset_the_gym_runs(tmp_path):
     from coopdrive.environment.parallel import CoopDriveEnv
     from coopdrive.policies import make_agent
 
-    done = _rl("--preset", "rsu-ppo", "--steps", "16", "--out", str(tmp_path), *TINY, "--json")
+    done = _rl("--preset", "ppo-rsu", "--steps", "16", "--out", str(tmp_path), *TINY, "--json")
     assert done.returncode == 0, done.stderr
     summary = json.loads(done.stdout.strip().splitlines()[-1])
     assert summary["frames"] == 16 and "planner" not in summary
@@ -113,8 +131,8 @@ def test_a_folder_with_another_runs_state_is_refused(tmp_path):
     (["--set", "ppo.gamma=2"], "gamma=2.0 is not allowed"),
     (["--set", "method=sac"], "method"),
     (["--init", "nowhere"], "--init nowhere: no planner there"),
-    (["--preset", "rsu-ppo", "--rsu", "risk"], "--rsu: preset 'rsu-ppo' trains the RSU"),
-    (["--preset", "rsu-ppo", "--set", "env.workers=3"], "env.workers=3: the RSU's worlds run"),
+    (["--preset", "ppo-rsu", "--rsu", "risk"], "--rsu: preset 'ppo-rsu' trains the RSU"),
+    (["--preset", "ppo-rsu", "--set", "env.workers=3"], "env.workers=3: the RSU's worlds run"),
 ])
 def test_bad_settings_are_named(tmp_path, capsys, args, message):
     from coopdrive.cli import main

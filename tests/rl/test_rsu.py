@@ -125,3 +125,16 @@ def test_the_single_rsu_view_runs_its_seed_sequence_and_charges_the_rsu_its_byte
     assert r_loud == pytest.approx(r_quiet - price * (i_loud["bytes_sent"] - i_quiet["bytes_sent"]), abs=1e-9)
     quiet.close()
     loud.close()
+
+
+def test_learning_curves_pool_iterations_by_their_episodes():
+    from coopdrive.rl.curves import pooled_curves
+
+    rows = [{"frames": "8", "episodes": "0", "return": "nan", "collision": "nan", "route_completion": "nan"},
+            {"frames": "16", "episodes": "1", "return": "4", "collision": "1", "route_completion": "0.5"},
+            {"frames": "24", "episodes": "3", "return": "8", "collision": "0", "route_completion": "1.0"}]
+    c = pooled_curves(rows, window=1)
+    assert c["frames"] == [8, 16, 24] and np.isnan(c["collision"][0])
+    assert c["collision"][1:] == [1.0, 0.0] and c["return"][1:] == [4.0, 8.0]
+    c = pooled_curves(rows, window=2)  # the last point pools 1 + 3 episodes
+    assert c["collision"][2] == pytest.approx(0.25) and c["return"][2] == pytest.approx(7.0)

@@ -1,0 +1,73 @@
+"""The DSRL noise policy (arXiv 2506.15799): which starting noise the frozen planner gets.
+
+A flow planner integrates a plan from noise x_0 ~ N(0, I). :class:`NoisePolicy` replaces
+that draw by a Gaussian whose mean and bounded scale come from the pooled context of
+the observation (read with the planner's own encoder, detached): RL chooses the noise,
+and the planner is never changed. ``coopdrive rl --preset dsrl`` trains one
+(``coopdrive.rl.dsrl``); the ``omniv2x`` ego drives with its mean when
+``params.noise_policy`` names the run.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Sequence
+
+import torch
+from torch import nn
+
+from omniv2x.context import pool_tokens
+
+SCALE_BOUNDS = (0.05, 1.0)  # std of the noise policy around its mean, in N(0, I) units
+WEIGHTS_FILE = "policy.safetensors"  # what coopdrive rl writes into its run folder
+PREFIX = "noise_policy."  # the noise policy's weights in that file
+
+
+class NoisePolicy(nn.Module):
+    """Observation -> (loc, scale) of a Gaussian over x_0, each (B, H, 2).
+
+    ``keys`` name the observation tensors ``forward`` takes, in order (the planner's
+    batch keys); :meth:`mean` takes a planner batch dict.
+    """
+
+    def __init__(self, planner, keys: Sequence[str], hidden: int = 64, bounds: tuple[float, float] = SCALE_BOUNDS):
+        super().__init__()
+        self.planner, self.keys, self.bounds = planner, tuple(keys), bounds
+        d, h = planner.cfg.d_model, planner.cfg.horizon
+        self.mlp = nn.Sequential(nn.Linear(d, hidden), nn.SiLU(), nn.Linear(hidden, 4 * h))
+        nn.init.zeros_(self.mlp[-1].weight)
+        nn.init.zeros_(self.mlp[-1].bias)  # starts at loc 0: the planner's own noise distribution, nearly
+
+    def forward(self, *observation: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return self._parameters_of(dict(zip(self.keys, observation)))
+
+    def mean(self, batch: dict) -> torch.Tensor:
+        """(B, H, 2) the noise the policy means for a planner batch (its deterministic action)."""
+        return self._parameters_of(batch)[0]
+
+    def _parameters_of(self, batch: dict) -> tuple[torch.Tensor, torch.Tensor]:
+        with torch.no_grad():
+            ctx = self.planner.encode(batch)
+            summary = pool_tokens(ctx.tokens, ctx.mask)
+        out = self.mlp(summary).view(-1, self.planner.cfg.horizon, 4)
+        low, high = self.bounds
+        scale = low + (high - low) * torch.sigmoid(out[..., 2:])
+        return out[..., :2], scale
+
+
+def load_noise_policy(run: str | Path, planner) -> NoisePolicy:
+    """The noise policy a ``coopdrive rl --preset dsrl`` run folder holds, over ``planner``."""
+    from safetensors.torch import load_file
+
+    from coopdrive.config import ConfigError
+
+    file = Path(run).expanduser() / WEIGHTS_FILE
+    if not file.is_file():
+        raise ConfigError(f"omniv2x ego: params.noise_policy={str(run)!r} holds no {WEIGHTS_FILE} "
+                          f"(give the folder of a coopdrive rl --preset dsrl run)")
+    weights = {k[len(PREFIX):]: v for k, v in load_file(file).items() if k.startswith(PREFIX)}
+    if not weights:
+        raise ConfigError(f"omniv2x ego: {file} has no noise policy (it is not a dsrl run's)")
+    policy = NoisePolicy(planner, ())
+    policy.mlp.load_state_dict(weights)
+    return policy.eval()
