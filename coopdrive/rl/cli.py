@@ -84,7 +84,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"interrupted; rerun the same command to resume into {args.out}", file=sys.stderr)
         return 130
     rate = summary["collisions"] / summary["episodes"] if summary["episodes"] else float("nan")
-    made = f"planner: {summary['planner']}" if "planner" in summary else f"RSU preset: {summary['rsu_preset']}"
+    made = (f"ego preset: {summary['ego_preset']}" if "ego_preset" in summary
+            else f"RSU preset: {summary['rsu_preset']}")
     say(f"{summary['iterations']} iterations, {summary['frames']} frames, {summary['episodes']} episodes "
         f"({rate:.1%} with a collision); {made}")
     if args.json:

@@ -108,6 +108,24 @@ class ChainSpec:
 
 
 @dataclass(frozen=True)
+class ImitateSpec:
+    """rsu: behaviour-clone the scorer on a hand-written RSU policy before PPO (as the ego
+    planner is imitation-trained before RL); ``teacher = ""`` starts PPO from scratch."""
+
+    teacher: str = ""  # an RSU preset (e.g. "risk")
+    episodes: int = 20  # teacher episodes whose (observation, priorities) pairs are the data
+    steps: int = 600  # Adam steps of the mean-squared error on the occupied slots
+    batch: int = 256
+    lr: float = 3e-3
+    seed: int = 90_000  # first seed of the teacher's episodes (apart from the PPO seeds)
+
+    def __post_init__(self) -> None:
+        for name in ("episodes", "steps", "batch"):
+            check(getattr(self, name) >= 1, name, getattr(self, name), ">= 1")
+        check(self.lr > 0, "lr", self.lr, "> 0")
+
+
+@dataclass(frozen=True)
 class RLPreset:
     role: str
     summary: str = ""
@@ -117,6 +135,7 @@ class RLPreset:
     env: EnvSpec = field(default_factory=EnvSpec)
     ppo: PPOSpec = field(default_factory=PPOSpec)
     chain: ChainSpec = field(default_factory=ChainSpec)
+    imitate: ImitateSpec = field(default_factory=ImitateSpec)
 
     def __post_init__(self) -> None:
         check(self.role == RL_ROLE, "role", self.role, f"{RL_ROLE!r} (an RL preset)")

@@ -25,9 +25,10 @@ Methods (the preset's ``method``):
 
 The run folder:
 
-    planner/        the fine-tuned planner (reinflow; an omniv2x checkpoint: evaluate it
-                    with --ego-set params.checkpoint=OUT/planner params.steps=4
-                    params.noise_scale=0), or the frozen one (dsrl)
+    planner/        the fine-tuned planner (reinflow), an omniv2x checkpoint, or the
+                    frozen one (dsrl)
+    ego.toml        an ego agent preset that drives as the run trained (--ego OUT/ego.toml
+                    in coopdrive eval): the chain's steps without noise, or the DSRL mean
     rsu/, rsu-learned.toml   (rsu) the learned scorer, and an RSU agent preset naming it:
                     --rsu OUT/rsu-learned.toml in coopdrive eval and coopdrive sweep
     policy.safetensors   every trained module (noise head / noise policy / scorer, critic)
@@ -66,6 +67,7 @@ from coopdrive.rl.config import RLPreset
 STATE_FILE = "trainer.pt"
 RSU_DIR = "rsu"  # the learned RSU scorer (method rsu)
 RSU_PRESET = "rsu-learned.toml"  # an RSU agent preset naming it
+EGO_PRESET = "ego.toml"  # (reinflow, dsrl) an ego agent preset driving as RL trained: --ego OUT/ego.toml
 POLICY_FILE = "policy.safetensors"
 METRICS_FILE = "metrics.csv"
 SUMMARY_FILE = "rl.json"
@@ -226,9 +228,10 @@ def update(agent, batch, buffer, generator: torch.Generator) -> dict[str, float]
                                    mb[agent.action_key])
                     total = total + ppo.kl_coef * kl
                     row["kl_anchor"] = kl
-                if not torch.isfinite(total):
-                    raise FloatingPointError(f"the PPO loss is {float(total)} ({', '.join(f'{k}={float(v):.4g}' for k, v in row.items())}); "
-                                             f"nothing was written after the last checkpoint")
+                if not torch.isfinite(total):  # a ValueError: the command line reports it in one line
+                    parts_text = ", ".join(f"{k}={float(torch.as_tensor(v).detach()):.4g}" for k, v in row.items())
+                    raise ValueError(f"the PPO loss is {float(total.detach())} ({parts_text}); the run stopped, its last "
+                                     f"checkpoint is intact (start a new --out with a lower ppo.actor_lr or ppo.clip_epsilon)")
                 agent.optimizer.zero_grad(set_to_none=True)
                 total.backward()
                 row["grad_norm"] = torch.nn.utils.clip_grad_norm_(params, ppo.max_grad_norm)
@@ -318,14 +321,21 @@ def train_rl(preset: RLPreset, spec: RLRunSpec, out: str | Path, *, resume: bool
     # Every seed a world has begun is below env.seed + frames + num_envs (an episode lasts >= 1 step),
     # so a resumed run starts there: fresh episodes, none run twice.
     seed = preset.env.seed + (frames + preset.env.num_envs if frames else 0)
+    imitation = None
     if saved is not None:
         say(f"resuming {out} at iteration {iteration} ({frames} frames); new episodes from seed {seed}")
+    elif preset.learns_rsu and preset.imitate.teacher:  # a fresh RSU run starts from its teacher
+        from coopdrive.rl.rsu import imitate
+
+        imitation = imitate(agent, spec.scenario, run_overrides(preset, spec), say)
     per_iter = iteration_frames(preset)
     total_iters = math.ceil(spec.frames / per_iter)
     log = MetricsLog(out / METRICS_FILE, keep_until=iteration if saved is not None else None,
                      columns=["step", "frames"])
     tb = tensorboard_writer(out / "tb")
     summary: dict[str, Any] = {"settings": settings}
+    if imitation is not None:
+        summary["imitation"] = imitation
     if iteration >= total_iters:
         return _finish(out, agent, summary, iteration, frames, episodes, say)
     env, close_env = build_env(preset, spec, seed, agent)
@@ -398,7 +408,7 @@ def build_agent(preset: RLPreset, spec: RLRunSpec):
 
 def build_env(preset: RLPreset, spec: RLRunSpec, seed: int, agent) -> tuple[Any, Callable[[], None]]:
     """(TorchRL env, its closer) for the preset's method, its worlds' first seeds from ``seed``."""
-    overrides = (*preset.reward_overrides(), *_budget_overrides(preset, spec), *spec.overrides)
+    overrides = run_overrides(preset, spec)
     env = preset.env
     if preset.learns_rsu:
         from coopdrive.rl.rsu import rsu_training_env
@@ -410,6 +420,11 @@ def build_env(preset: RLPreset, spec: RLRunSpec, seed: int, agent) -> tuple[Any,
     tenv, vec = training_env(spec.scenario, spec.rsu, num_envs=env.num_envs, workers=env.workers, seed=seed,
                              overrides=overrides, observe_ego_status=bool(agent.planner.cfg.ego_status))
     return tenv, vec.close
+
+
+def run_overrides(preset: RLPreset, spec: RLRunSpec) -> tuple[str, ...]:
+    """The scenario overrides of a run: the preset's rewards, its budget, then ``--env-set``."""
+    return (*preset.reward_overrides(), *_budget_overrides(preset, spec), *spec.overrides)
 
 
 def _budget_overrides(preset: RLPreset, spec: RLRunSpec) -> tuple[str, ...]:
@@ -442,7 +457,20 @@ def _write_outputs(out: Path, agent, save) -> None:
         from omniv2x.checkpoint import save_planner
 
         save_planner(agent.planner, out / "planner")
+        write_bytes_atomic(out / EGO_PRESET, ego_preset_text(agent.preset, out).encode())
     write_bytes_atomic(out / POLICY_FILE, save(agent_state(agent)))
+
+
+def ego_preset_text(preset: RLPreset, out: Path) -> str:
+    """An omniv2x ego preset that drives as the run trained: its planner, the chain's
+    steps, no noise (the deterministic chain from x_0 = 0) or, for DSRL, the noise
+    policy's mean."""
+    out = out.resolve()
+    noise = (f"noise_policy = {json.dumps(str(out))}  # the DSRL noise policy's mean\n"
+             if preset.method == "dsrl" else "noise_scale = 0.0  # the noise-free chain from x_0 = 0\n")
+    return (f'summary = "OmniV2X planner after coopdrive rl ({preset.method}, {out})"\nrole = "ego"\n'
+            f'policy = "omniv2x"\n\n[params]\ncheckpoint = {json.dumps(str(out / "planner"))}\n'
+            f"steps = {preset.chain.steps}\n{noise}")
 
 
 def rsu_preset_text(folder: Path) -> str:
@@ -467,5 +495,6 @@ def _finish(out: Path, agent, summary: dict, iteration: int, frames: int, episod
         summary["rsu_preset"] = str(out / RSU_PRESET)
     else:
         summary["planner"] = str(out / "planner")
+        summary["ego_preset"] = str(out / EGO_PRESET)
     write_json_atomic(out / SUMMARY_FILE, summary)
     return summary

@@ -125,6 +125,52 @@ class RsuAgent:
         return {"scores": self.params, "critic": self.value}
 
 
+def imitate(agent: RsuAgent, scenario: str, overrides: Sequence[str], say) -> dict[str, float]:
+    """Behaviour-clone ``agent``'s scorer on the preset's teacher RSU policy: the teacher
+    drives ``imitate.episodes`` episodes (seeds from ``imitate.seed``), and the scorer's
+    mean is fitted to its priorities on the occupied slots (mean-squared error, Adam).
+    The learned std is left as it is. Returns the first and last minibatch errors."""
+    from coopdrive.policies import make_agent
+    from coopdrive.policies.single_rsu import SingleRsuEnv
+
+    spec, preset = agent.preset.imitate, agent.preset
+    teacher = make_agent(spec.teacher, role="rsu")
+    env = SingleRsuEnv(scenario, preset.ego, seed=spec.seed, stride=1, overrides=tuple(overrides))
+    rows: dict[str, list[np.ndarray]] = {k: [] for k in (*OBSERVATION_KEYS, "target")}
+    try:
+        for e in range(spec.episodes):
+            obs, _ = env.reset()
+            teacher.reset(np.random.default_rng(spec.seed + e))
+            done = False
+            while not done:
+                prio = teacher(obs)
+                for k in OBSERVATION_KEYS:
+                    rows[k].append(np.asarray(obs[k]))
+                rows["target"].append(prio)
+                obs, _, term, trunc, _ = env.step(prio)
+                done = term or trunc
+    finally:
+        env.close()
+    data = {k: torch.as_tensor(np.stack(v)) for k, v in rows.items()}
+    n = data["target"].shape[0]
+    optimizer = torch.optim.Adam(agent.scorer.parameters(), lr=spec.lr)
+    generator = torch.Generator().manual_seed(spec.seed)
+    errors = []
+    for _ in range(spec.steps):
+        idx = torch.randint(0, n, (min(spec.batch, n),), generator=generator)
+        mask = data["tracks_mask"][idx].float()
+        pred = agent.scorer(*[data[k][idx] for k in OBSERVATION_KEYS])
+        loss = ((pred - data["target"][idx]).square() * mask).sum() / mask.sum().clamp(min=1.0)
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        optimizer.step()
+        errors.append(float(loss.detach()))
+    out = {"frames": n, "first_mse": errors[0], "last_mse": float(np.mean(errors[-20:]))}
+    say(f"imitated {spec.teacher} on {n} frames of {spec.episodes} episodes: priority MSE "
+        f"{out['first_mse']:.4f} -> {out['last_mse']:.4f}")
+    return out
+
+
 def _single_rsu_env(scenario: str, ego: str, seed: int, stride: int, overrides: tuple[str, ...]):
     """One world as a TorchRL env (a module-level factory: worker processes pickle it)."""
     from torchrl.data import Unbounded

@@ -35,6 +35,7 @@ def _rows(out: Path) -> list[dict]:
 def test_a_tiny_rl_run_writes_a_planner_that_rl_moved(tmp_path):
     from safetensors.torch import load_file
 
+    from coopdrive.policies import make_agent
     from coopdrive.policies.omniv2x_ego import SHIPPED_CHECKPOINT
 
     done = _rl("--steps", "16", "--out", str(tmp_path), *TINY, "--json")
@@ -52,6 +53,9 @@ def test_a_tiny_rl_run_writes_a_planner_that_rl_moved(tmp_path):
     policy = load_file(tmp_path / "policy.safetensors")
     assert any(k.startswith("noise_head.") for k in policy) and any(k.startswith("critic.") for k in policy)
     assert json.loads((tmp_path / "rl.json").read_text())["frames"] == 16
+    ego = make_agent(summary["ego_preset"], role="ego")  # drives as trained: 4 steps, no noise
+    assert (ego.params.steps, ego.params.noise_scale) == (4, 0.0)
+    assert Path(ego.params.checkpoint) == (tmp_path / "planner").resolve()
     assert (tmp_path / "curves.png").stat().st_size > 0
 
 
@@ -68,18 +72,21 @@ def test_a_tiny_dsrl_run_leaves_the_planner_and_trains_its_noise(tmp_path):
     assert all(torch.equal(kept[k], shipped[k]) for k in shipped)  # DSRL never touches the planner
     policy = load_file(tmp_path / "policy.safetensors")
     assert any(k.startswith("noise_policy.") and float(v.abs().sum()) > 0 for k, v in policy.items())
-    ego = make_agent("omniv2x", role="ego", overrides=(f"params.noise_policy={tmp_path}", "params.steps=4"))
-    assert ego.noise_policy is not None
+    ego = make_agent(str(tmp_path / "ego.toml"), role="ego")  # the preset the run wrote
+    assert ego.noise_policy is not None and ego.params.steps == 4
 
 
 def test_a_tiny_rsu_run_writes_an_rsu_preset_the_gym_runs(tmp_path):
     from coopdrive.environment.parallel import CoopDriveEnv
     from coopdrive.policies import make_agent
 
-    done = _rl("--preset", "ppo-rsu", "--steps", "16", "--out", str(tmp_path), *TINY, "--json")
+    done = _rl("--preset", "ppo-rsu", "--steps", "16", "--out", str(tmp_path), *TINY, "--set", "imitate.episodes=1",
+               "--set", "imitate.steps=30", "--json")
     assert done.returncode == 0, done.stderr
     summary = json.loads(done.stdout.strip().splitlines()[-1])
     assert summary["frames"] == 16 and "planner" not in summary
+    imitation = summary["imitation"]  # the warm start fitted the scorer to the risk policy's priorities
+    assert imitation["frames"] > 10 and imitation["last_mse"] < imitation["first_mse"]
     rows = _rows(tmp_path)
     assert len(rows) == 2 and all(float(r["bytes_per_s"]) >= 0 for r in rows)
     policy = make_agent(summary["rsu_preset"], role="rsu")
