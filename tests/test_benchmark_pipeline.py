@@ -1,4 +1,4 @@
-"""benchmarks/pipeline.py and sweep.py: their --quick runs measure every part and report what they printed."""
+"""benchmarks/pipeline.py, sweep.py, rl.py and rl_report.py: their --quick runs measure every part and report what they printed."""
 
 from __future__ import annotations
 
@@ -43,3 +43,30 @@ def test_sweep_quick_reports_the_probe_share_and_both_worker_counts():
     assert [r["workers"] for r in result["sweep"]] == [1, 2] and all(r["episodes"] == 4 for r in result["sweep"])
     assert result["ratio_2_over_1_workers"] == pytest.approx(
         result["sweep"][1]["episodes_per_s"] / result["sweep"][0]["episodes_per_s"], rel=1e-9)
+
+
+@pytest.mark.slow
+def test_rl_quick_reports_both_wrappers_every_collector_and_the_update():
+    out = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "rl.py"), "--quick", "--json"],
+                         capture_output=True, text=True, timeout=900, cwd=ROOT)
+    assert out.returncode == 0, out.stderr[-2000:]
+    lines = out.stdout.strip().splitlines()
+    result = json.loads(lines[-1])
+    assert set(result["wrappers_steps_per_s"]) == {"pettingzoo_wrapper", "vector_env_gym_wrapper"}
+    rates = result["collector_steps_per_s"]
+    assert list(rates) == ["1 world", "4 worlds, 1 worker", "4 worlds, 2 workers"] and min(rates.values()) > 0
+    assert result["collector_speedup"]["1 world"] == 1.0 and result["update_s"] > 0
+    assert any(line.startswith("PPO update (1 epochs, ") for line in lines)
+
+
+@pytest.mark.slow
+def test_rl_report_quick_compares_every_row_with_the_first_on_the_same_seeds():
+    out = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "rl_report.py"), "--quick", "--json"],
+                         capture_output=True, text=True, timeout=900, cwd=ROOT)
+    assert out.returncode == 0, out.stderr[-2000:]
+    result = json.loads(out.stdout.strip().splitlines()[-1])
+    assert [r["ego"] for r in result["rows"]] == ["omniv2x", "omniv2x-no-v2x"]
+    (pair,) = result["paired"]
+    assert pair["collision"]["seeds"] == 2 and pair["progress_m"]["seeds"] == 2
+    a, b = (r["progress_m"]["mean"] for r in result["rows"])
+    assert pair["progress_change"] == pytest.approx((b - a) / a, rel=1e-9)

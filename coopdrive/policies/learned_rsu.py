@@ -8,7 +8,8 @@ max over egos, how the track relates to each ego: its offset and relative veloci
 that ego's heading frame, and how close it comes to the ego's route ahead.
 
 ``learned`` (agents preset ``rsu-learned``'s policy) loads a scorer trained by
-``coopdrive rl --preset ppo-rsu``: ``params.checkpoint`` is the run's ``rsu/`` folder.
+``coopdrive rl --preset ppo-rsu``: ``params.checkpoint`` is the run's ``rsu/`` folder,
+or "" for the one that ships with the package (``coopdrive/checkpoints/rsu-learned``).
 It acts with the mean score (no exploration noise).
 """
 
@@ -21,11 +22,12 @@ from pathlib import Path
 
 import numpy as np
 
-from coopdrive.config import ConfigError, check
+from coopdrive.config import ConfigError
 from coopdrive.layout import EgoFeature, TrackFeature
 from coopdrive.policies.registry import register
 from coopdrive.policies.rsu import RsuPolicy
 
+SHIPPED_SCORER = Path(__file__).resolve().parent.parent / "checkpoints" / "rsu-learned"
 SCORER_CONFIG = "scorer.json"
 SCORER_WEIGHTS = "scorer.safetensors"
 POSITION_SCALE_M = 50.0  # [m] offsets are divided by this
@@ -130,10 +132,7 @@ def load_scorer(folder: str | Path):
 
 @dataclass(frozen=True)
 class LearnedParams:
-    checkpoint: str = ""  # a scorer folder (an RL run's rsu/); required
-
-    def __post_init__(self) -> None:
-        check(bool(self.checkpoint), "checkpoint", self.checkpoint, "a scorer folder (coopdrive rl ... OUT/rsu)")
+    checkpoint: str = ""  # a scorer folder (an RL run's rsu/); "" = the shipped one
 
 
 @register("rsu", "learned", LearnedParams)
@@ -142,7 +141,7 @@ class LearnedRsu(RsuPolicy):
 
     def __init__(self, params: LearnedParams) -> None:
         super().__init__(params)
-        self.scorer = load_scorer(params.checkpoint)
+        self.scorer = load_scorer(params.checkpoint or SHIPPED_SCORER)
 
     def __call__(self, obs) -> np.ndarray:
         import torch

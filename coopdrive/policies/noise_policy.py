@@ -3,13 +3,15 @@
 A flow planner integrates a plan from noise x_0 ~ N(0, I). :class:`NoisePolicy` replaces
 that draw by a Gaussian whose mean and bounded scale come from the pooled context of
 the observation (read with the planner's own encoder, detached): RL chooses the noise,
-and the planner is never changed. ``coopdrive rl --preset dsrl`` trains one
-(``coopdrive.rl.dsrl``); the ``omniv2x`` ego drives with its mean when
-``params.noise_policy`` names the run.
+and the planner is never changed. It starts as N(0, I), the planner's own noise, so RL
+starts from the imitation policy exactly. ``coopdrive rl --preset dsrl`` trains one
+(``coopdrive.rl.dsrl``); the ``omniv2x`` ego draws from it when ``params.noise_policy``
+names the run (``params.noise_scale`` 1 samples it, 0 takes its mean).
 """
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Sequence
 
@@ -18,7 +20,7 @@ from torch import nn
 
 from omniv2x.context import pool_tokens
 
-SCALE_BOUNDS = (0.05, 1.0)  # std of the noise policy around its mean, in N(0, I) units
+SCALE_BOUNDS = (0.05, 1.5)  # std of the noise policy around its mean, in N(0, I) units
 WEIGHTS_FILE = "policy.safetensors"  # what coopdrive rl writes into its run folder
 PREFIX = "noise_policy."  # the noise policy's weights in that file
 
@@ -32,11 +34,18 @@ class NoisePolicy(nn.Module):
 
     def __init__(self, planner, keys: Sequence[str], hidden: int = 64, bounds: tuple[float, float] = SCALE_BOUNDS):
         super().__init__()
+        if not bounds[0] < 1.0 < bounds[1]:
+            raise ValueError(f"noise policy scale bounds {bounds}: the start, scale 1, must lie inside")
         self.planner, self.keys, self.bounds = planner, tuple(keys), bounds
         d, h = planner.cfg.d_model, planner.cfg.horizon
         self.mlp = nn.Sequential(nn.Linear(d, hidden), nn.SiLU(), nn.Linear(hidden, 4 * h))
         nn.init.zeros_(self.mlp[-1].weight)
-        nn.init.zeros_(self.mlp[-1].bias)  # starts at loc 0: the planner's own noise distribution, nearly
+        # it starts as the planner's own noise, N(0, I): loc 0 and scale exactly 1
+        low, high = bounds
+        start = math.log((1.0 - low) / (high - 1.0))  # sigmoid(start) puts the scale at 1
+        with torch.no_grad():
+            self.mlp[-1].bias.view(h, 4)[:, :2] = 0.0
+            self.mlp[-1].bias.view(h, 4)[:, 2:] = start
 
     def forward(self, *observation: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         return self._parameters_of(dict(zip(self.keys, observation)))
@@ -44,6 +53,12 @@ class NoisePolicy(nn.Module):
     def mean(self, batch: dict) -> torch.Tensor:
         """(B, H, 2) the noise the policy means for a planner batch (its deterministic action)."""
         return self._parameters_of(batch)[0]
+
+    def draw(self, batch: dict, eps: torch.Tensor) -> torch.Tensor:
+        """(B, H, 2) loc + scale * eps: the policy's noise for standard normal draws ``eps``
+        (eps = 0: its mean)."""
+        loc, scale = self._parameters_of(batch)
+        return loc + scale * eps
 
     def _parameters_of(self, batch: dict) -> tuple[torch.Tensor, torch.Tensor]:
         with torch.no_grad():

@@ -7,7 +7,8 @@ ego context: no route, no speed, no ground truth. Its batch is built by
 training item from a logged row, and a plan is the planner's 6 step-wise displacements
 [m] in the ego frame, sampled with ``steps`` Euler steps from noise drawn from the
 policy's own generator (seeded from ``reset(rng)``: the same episode seed, the same
-plans), or, with ``params.noise_policy``, from the mean of a DSRL run's noise policy.
+plans), or, with ``params.noise_policy``, from a DSRL run's noise policy (loc + scale x
+that draw: ``noise_scale`` 0 takes its mean).
 
 ``PolicyTeam`` plans every ego of a step in one batched forward
 (:meth:`Omniv2xEgo.plan_batch`); each ego's noise still comes from its own generator,
@@ -46,7 +47,7 @@ class Omniv2xParams:
     checkpoint: str = ""  # a planner folder (config.json + model.safetensors); "" = the shipped one
     steps: int = 20  # [1] Euler steps per plan
     noise_scale: float = 1.0  # [1] scale of the flow's starting noise; 0 = the same plan for the same input
-    noise_policy: str = ""  # a coopdrive rl --preset dsrl run folder: start from its noise policy's mean instead
+    noise_policy: str = ""  # a coopdrive rl --preset dsrl run folder: draw the noise from its noise policy
     v2x: bool = True  # give it obs["v2x"]; False: the same weights with the V2X context left out
     map: bool = True  # give it the MAP lanes, if its checkpoint was trained with them (use_map)
     device: str = "cpu"  # torch device it runs on ("cpu", "cuda", "cuda:1", ...)
@@ -176,12 +177,13 @@ class Omniv2xEgo:
         model = first.model
         batch = collate([p.inputs(obs) for p, obs in zip(policies, obs_list)], first.params.device)
         kwargs = {}
-        if isinstance(model, FlowPlanner) and first.noise_policy is not None:  # DSRL: the noise RL chose
-            with torch.no_grad():
-                kwargs["noise"] = first.noise_policy.mean(batch)
-        elif isinstance(model, FlowPlanner):  # each ego's starting noise from its own generator
-            kwargs["noise"] = first.params.noise_scale * torch.cat(
+        if isinstance(model, FlowPlanner):  # each ego's starting noise from its own generator
+            eps = first.params.noise_scale * torch.cat(
                 [torch.randn((1, model.cfg.horizon, 2), generator=p.generator) for p in policies])
+            if first.noise_policy is not None:  # DSRL: the noise policy's draw (its mean for noise_scale 0)
+                with torch.no_grad():
+                    eps = first.noise_policy.draw(batch, eps.to(first.params.device))
+            kwargs["noise"] = eps
         disp = model.sample(batch, steps=first.params.steps, **kwargs)  # (B, 6, 2) m
         out = disp.detach().to("cpu", torch.float32).numpy()
         return [np.ascontiguousarray(out[i]) for i in range(len(policies))]

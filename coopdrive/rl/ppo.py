@@ -462,12 +462,14 @@ def _write_outputs(out: Path, agent, save) -> None:
 
 
 def ego_preset_text(preset: RLPreset, out: Path) -> str:
-    """An omniv2x ego preset that drives as the run trained: its planner, the chain's
-    steps, no noise (the deterministic chain from x_0 = 0) or, for DSRL, the noise
-    policy's mean."""
+    """An omniv2x ego preset that drives as the run trained: its planner with the chain's
+    steps, from x_0 ~ N(0, I) without the per-step noise (ReinFlow), or the frozen
+    planner from the noise policy's draws (DSRL). ``noise_scale = 0`` would take x_0 = 0
+    (the policy's mean for DSRL)."""
     out = out.resolve()
-    noise = (f"noise_policy = {json.dumps(str(out))}  # the DSRL noise policy's mean\n"
-             if preset.method == "dsrl" else "noise_scale = 0.0  # the noise-free chain from x_0 = 0\n")
+    noise = "noise_scale = 1.0  # x_0 ~ N(0, I), as in training; 0: x_0 = 0\n"
+    if preset.method == "dsrl":
+        noise += f"noise_policy = {json.dumps(str(out))}  # x_0 from the DSRL noise policy\n"
     return (f'summary = "OmniV2X planner after coopdrive rl ({preset.method}, {out})"\nrole = "ego"\n'
             f'policy = "omniv2x"\n\n[params]\ncheckpoint = {json.dumps(str(out / "planner"))}\n'
             f"steps = {preset.chain.steps}\n{noise}")

@@ -79,8 +79,6 @@ def test_the_scorer_round_trips_through_its_folder(tmp_path):
     torch.testing.assert_close(_scores(loaded, obs), _scores(scorer, obs), atol=0, rtol=0)
     with pytest.raises(ConfigError, match="no scorer in .*expected scorer.json"):
         load_scorer(tmp_path / "missing")
-    with pytest.raises(ConfigError, match="checkpoint"):
-        LearnedParams()
 
 
 def test_the_masked_normal_scores_occupied_slots_only():
