@@ -75,7 +75,7 @@ class PPOSpec:
     critic_lr: float = 6.5e-4
     critic_coef: float = 0.5  # weight of the value loss
     entropy_coef: float = 0.0  # dsrl only (the chain has no closed-form entropy; its noise is bounded instead)
-    kl_coef: float = 0.05  # reinflow: weight of the KL anchor to the imitation planner, per dimension
+    kl_coef: float = 0.05  # weight of the KL anchor per dimension: to the imitation planner (reinflow), to N(0, I) (dsrl)
     max_grad_norm: float = 1.0
     checkpoint_every: int = 5  # iterations between state/ and planner/ writes
     seed: int = 0  # torch generator: the chain's noise, minibatch order

@@ -131,6 +131,20 @@ class EgoAgent:
         self.optimizer = torch.optim.Adam([{"params": [p for p in ps if p.requires_grad], "lr": lr}
                                            for ps, lr in groups])
 
+    def anchor(self, mb) -> torch.Tensor | None:
+        """The KL anchor of a minibatch, per dimension, or None when ``kl_coef`` is 0:
+        ReinFlow's to the imitation planner along the stored chains; DSRL's to the
+        planner's own noise N(0, I), so the chosen noise stays where the planner was trained."""
+        if self.preset.ppo.kl_coef <= 0:
+            return None
+        from coopdrive.rl.actor import anchor_kl
+
+        dist = self.actor.get_dist(mb)
+        if self.reference is not None:
+            return anchor_kl(dist, self.reference, {k: mb[k] for k in self.keys}, mb[self.action_key])
+        prior = torch.distributions.Normal(torch.zeros_like(dist.base_dist.loc), torch.ones_like(dist.base_dist.scale))
+        return torch.distributions.kl_divergence(dist.base_dist, prior).mean()
+
     def trained_modules(self) -> dict[str, torch.nn.Module]:
         """The modules RL changes, by name (what policy.safetensors and state/ hold)."""
         out = {"critic": self.critic.module.mlp}
@@ -199,8 +213,6 @@ def rollout_buffer(preset: RLPreset):
 def update(agent, batch, buffer, generator: torch.Generator) -> dict[str, float]:
     """``epochs`` passes of minibatched PPO over ``batch`` through ``buffer``; the mean of
     each loss part."""
-    from coopdrive.rl.actor import anchor_kl
-
     ppo = agent.preset.ppo
     keys = [*agent.keys, agent.action_key, f"{agent.action_key}_log_prob", "advantage", "value_target",
             "state_value"]
@@ -223,9 +235,8 @@ def update(agent, batch, buffer, generator: torch.Generator) -> dict[str, float]
                     total = total + parts["loss_entropy"]
                 row = {"loss_objective": parts["loss_objective"], "loss_critic": parts["loss_critic"],
                        "clip_fraction": parts["clip_fraction"], "kl_approx": parts["kl_approx"]}
-                if agent.reference is not None:
-                    kl = anchor_kl(agent.actor.get_dist(mb), agent.reference, {k: mb[k] for k in agent.keys},
-                                   mb[agent.action_key])
+                kl = agent.anchor(mb)
+                if kl is not None:
                     total = total + ppo.kl_coef * kl
                     row["kl_anchor"] = kl
                 if not torch.isfinite(total):  # a ValueError: the command line reports it in one line

@@ -88,7 +88,6 @@ class RsuAgent:
     :class:`~coopdrive.rl.ppo.EgoAgent`)."""
 
     action_key = "scores"
-    reference = None  # no imitation policy to anchor to
 
     def __init__(self, preset):
         from tensordict.nn import (
@@ -120,6 +119,10 @@ class RsuAgent:
                            advantage="advantage", value_target="value_target")
         self.optimizer = torch.optim.Adam([{"params": list(self.params.parameters()), "lr": ppo.actor_lr},
                                            {"params": list(self.value.parameters()), "lr": ppo.critic_lr}])
+
+    def anchor(self, mb) -> None:
+        """No KL anchor: the RSU's warm start is imitation, its PPO is plain."""
+        return None
 
     def trained_modules(self) -> dict[str, nn.Module]:
         return {"scores": self.params, "critic": self.value}

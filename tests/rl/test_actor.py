@@ -136,3 +136,23 @@ def test_dsrl_steers_the_frozen_planners_noise(setup):
     actor.get_dist(out).log_prob(noise).sum().backward()
     head = actor.module[0].module.mlp
     assert float(head[-1].weight.grad.abs().sum()) > 0
+
+
+def test_the_kl_anchor_is_zero_at_the_imitation_planner_and_grows_as_the_field_moves(setup):
+    import copy
+
+    from coopdrive.rl.actor import anchor_kl
+
+    planner, actor, td, keys = setup
+    reference = copy.deepcopy(planner).requires_grad_(False)
+    with torch.no_grad():
+        out = actor(td.clone())
+    obs = {k: td[k] for k in keys}
+    assert float(anchor_kl(actor.get_dist(out), reference, obs, out["chain"])) == 0.0
+    with torch.no_grad():
+        next(planner.blocks.parameters()).add_(0.05)  # RL moves the velocity field a little
+    kl = anchor_kl(actor.get_dist(out), reference, obs, out["chain"])
+    assert float(kl) > 0
+    kl.backward()  # it pulls only the policy back: the reference takes no gradient
+    assert any(p.grad is not None and float(p.grad.abs().sum()) > 0 for p in planner.blocks.parameters())
+    assert all(p.grad is None for p in reference.parameters())

@@ -21,13 +21,13 @@ from coopdrive.rl.ppo import EgoAgent, action_box, advantages, episode_stats, ro
 N, T = 2, 4
 
 
-def _agent(**ppo) -> EgoAgent:
+def _agent(preset_name: str = "reinflow", **ppo) -> EgoAgent:
     torch.manual_seed(0)
     cfg = tiny_config()
     planner = randomize(omniv2x.build_planner(cfg)).train()
     planner.fit_normalizer(make_batch(cfg, B=64, seed=9)["disp"])
     sets = [f"ppo.{k}={v}" for k, v in {"minibatch": 4, "epochs": 2, **ppo}.items()]
-    preset = load_rl_preset("reinflow", [*sets, f"env.num_envs={N}", f"env.rollout_steps={T}"])
+    preset = load_rl_preset(preset_name, [*sets, f"env.num_envs={N}", f"env.rollout_steps={T}"])
     return EgoAgent(preset, planner, *action_box())
 
 
@@ -102,3 +102,15 @@ def test_a_nan_reward_stops_the_update_with_an_error_naming_the_loss():
     with pytest.raises(ValueError, match="the PPO loss is nan .*loss_objective="):
         update(agent, batch, rollout_buffer(agent.preset), torch.Generator().manual_seed(0))
     assert all(torch.equal(before[k], v) for k, v in agent.planner.state_dict().items())  # no step was taken
+
+
+def test_the_dsrl_anchor_is_zero_at_the_planners_own_noise_and_grows_as_the_policy_moves():
+    agent = _agent("dsrl")
+    batch = _rollout(agent).reshape(-1)
+    assert abs(float(agent.anchor(batch))) < 1e-6  # the noise policy starts as N(0, I)
+    with torch.no_grad():
+        agent.actor.module[0].module.mlp[-1].bias.add_(0.3)
+    kl = agent.anchor(batch)
+    assert float(kl) > 1e-3
+    kl.backward()
+    assert float(agent.actor.module[0].module.mlp[-1].bias.grad.abs().sum()) > 0
