@@ -107,10 +107,10 @@ def test_a_nan_reward_stops_the_update_with_an_error_naming_the_loss():
 def test_the_dsrl_anchor_is_zero_at_the_planners_own_noise_and_grows_as_the_policy_moves():
     agent = _agent("dsrl")
     batch = _rollout(agent).reshape(-1)
-    assert abs(float(agent.anchor(batch))) < 1e-6  # the noise policy starts as N(0, I)
+    assert abs(float(agent.anchor(batch).detach())) < 1e-6  # the noise policy starts as N(0, I)
     with torch.no_grad():
         agent.actor.module[0].module.mlp[-1].bias.add_(0.3)
     kl = agent.anchor(batch)
-    assert float(kl) > 1e-3
+    assert float(kl.detach()) > 1e-3
     kl.backward()
     assert float(agent.actor.module[0].module.mlp[-1].bias.grad.abs().sum()) > 0
