@@ -10,9 +10,10 @@ planner, 4 noisy Euler steps) over 1 world, and over 8 worlds with 1 and 2 env w
 processes: env steps/s, and the ratio to the 1-world collector.
 
 Part 3 (``update``): one PPO update of ``coopdrive rl`` (5 epochs of 64-frame
-minibatches of ClipPPOLoss and the KL anchor) on one collected batch of 256 frames.
+minibatches of ClipPPOLoss and the KL anchor, GAE included) on the 8-world collector's
+batch of 256 frames, one iteration of the ``reinflow`` preset.
 
-    python benchmarks/rl.py            # 96 frames per collector, 2 updates
+    python benchmarks/rl.py            # 256 frames per collector (one iteration), 2 updates
     python benchmarks/rl.py --quick    # 32 frames, 4 worlds, 1 update of 1 epoch (< 1 min)
 
 ``--json`` ends the output with one JSON object.
@@ -114,7 +115,7 @@ def main(argv=None) -> int:
     p.add_argument("--quick", action="store_true", help="32 frames, 4 worlds, 1 update of 1 epoch (< 1 min)")
     p.add_argument("--json", action="store_true", help="end with one JSON object")
     args = p.parse_args(argv)
-    frames, worlds, repeats = (32, 4, 1) if args.quick else (96, 8, 2)
+    frames, worlds, repeats = (32, 4, 1) if args.quick else (256, 8, 2)  # 256 = one iteration of the preset
     preset = load_rl_preset("reinflow", ["ppo.epochs=1"] if args.quick else [])
     wrappers = wrapper_rates(frames)
     print(f"TorchRL env steps/s, fixed action, 1 world ({frames} steps):")
@@ -127,15 +128,14 @@ def main(argv=None) -> int:
     print(f"Collector with the ReinFlow policy, env steps/s ({frames} frames after a warm-up batch):")
     for name, rate in rates.items():
         print(f"  {name:<26} {rate:7.1f}  ({rate / base:.2f}x)")
-    big = torch.cat([batch] * max(1, 256 // batch.numel()), dim=0) if not args.quick else batch
-    seconds = update_seconds(agent, big, repeats)
-    print(f"PPO update ({preset.ppo.epochs} epochs, {big.numel()} frames, minibatch {preset.ppo.minibatch}): "
+    seconds = update_seconds(agent, batch, repeats)
+    print(f"PPO update ({preset.ppo.epochs} epochs, {batch.numel()} frames, minibatch {preset.ppo.minibatch}): "
           f"{seconds:.2f} s")
     if args.json:
         print(json.dumps({"command": "benchmarks/rl.py", "quick": args.quick, "threads": torch.get_num_threads(),
                           "wrappers_steps_per_s": wrappers, "collector_steps_per_s": rates,
                           "collector_speedup": {k: v / base for k, v in rates.items()},
-                          "update_s": seconds, "update_frames": big.numel(), "epochs": preset.ppo.epochs}))
+                          "update_s": seconds, "update_frames": batch.numel(), "epochs": preset.ppo.epochs}))
     return 0
 
 

@@ -57,6 +57,11 @@ def test_a_tiny_rl_run_writes_a_planner_that_rl_moved(tmp_path):
     assert (ego.params.steps, ego.params.noise_scale) == (4, 0.0)
     assert Path(ego.params.checkpoint) == (tmp_path / "planner").resolve()
     assert (tmp_path / "curves.png").stat().st_size > 0
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    events = EventAccumulator(str(tmp_path / "tb"))
+    events.Reload()
+    assert [e.step for e in events.Scalars("reward")] == [8, 16]  # one point per iteration, at its frames
 
 
 def test_a_tiny_dsrl_run_leaves_the_planner_and_trains_its_noise(tmp_path):
