@@ -53,8 +53,8 @@ def test_a_tiny_rl_run_writes_a_planner_that_rl_moved(tmp_path):
     policy = load_file(tmp_path / "policy.safetensors")
     assert any(k.startswith("noise_head.") for k in policy) and any(k.startswith("critic.") for k in policy)
     assert json.loads((tmp_path / "rl.json").read_text())["frames"] == 16
-    ego = make_agent(summary["ego_preset"], role="ego")  # drives as trained: 4 steps, no noise
-    assert (ego.params.steps, ego.params.noise_scale) == (4, 0.0)
+    ego = make_agent(summary["ego_preset"], role="ego")  # drives as trained: 4 steps from x_0 ~ N(0, I)
+    assert (ego.params.steps, ego.params.noise_scale) == (4, 1.0)
     assert Path(ego.params.checkpoint) == (tmp_path / "planner").resolve()
     assert (tmp_path / "curves.png").stat().st_size > 0
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
