@@ -70,8 +70,9 @@ def collect_rates(preset, frames: int, worlds: int) -> tuple[dict[str, float], o
     from torchrl.collectors import Collector
 
     import omniv2x
+    from coopdrive.rl.ego import EgoAgent, action_box
     from coopdrive.rl.env import training_env
-    from coopdrive.rl.ppo import EgoAgent, action_box, planner_folder
+    from coopdrive.rl.ppo import planner_folder
 
     rates, batch, agent = {}, None, None
     for name, n, workers in (("1 world", 1, 1), (f"{worlds} worlds, 1 worker", worlds, 1),

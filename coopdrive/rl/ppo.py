@@ -1,18 +1,18 @@
-"""PPO on the OmniV2X ego planner with TorchRL: the loop behind ``coopdrive rl``.
+"""PPO with TorchRL, on the OmniV2X ego or on the RSU: the loop behind ``coopdrive rl``.
 
 One iteration:
 
 1. **Collect.** A TorchRL ``Collector`` runs the stochastic policy for ``rollout_steps``
-   steps in each of the N worlds of :func:`~coopdrive.rl.env.training_env` (the env's
-   worker processes step the worlds; the policy plans all N egos in one forward).
-   Episodes run on across iterations; a finished world is reset with its next seed.
+   steps in each of the N worlds: those of :func:`~coopdrive.rl.env.training_env` for
+   the ego (the env's worker processes step the worlds; the policy plans all N egos in
+   one forward), of :func:`~coopdrive.rl.rsu.rsu_training_env` for the RSU. Episodes run
+   on across iterations; a finished world is reset with its next seed.
 2. **Advantages.** The critic values every state and next state; GAE (gamma, lambda)
    bootstraps through time-outs and stops at terminations.
 3. **Update.** The frames go into a replay buffer, sampled without replacement in
-   minibatches for ``epochs`` passes of ``ClipPPOLoss`` (explicit ``set_keys``) plus,
-   for ReinFlow, ``kl_coef`` times the KL anchor to the imitation planner
-   (:func:`~coopdrive.rl.actor.anchor_kl`). Adam, one learning rate per part (the
-   planner, the noise head, the critic), gradient norm clipped.
+   minibatches for ``epochs`` passes of ``ClipPPOLoss`` (explicit ``set_keys``) plus
+   ``kl_coef`` times the agent's KL anchor (:meth:`~coopdrive.rl.ego.EgoAgent.anchor`).
+   Adam, one learning rate per part, gradient norm clipped.
 
 Methods (the preset's ``method``):
 
@@ -22,13 +22,17 @@ Methods (the preset's ``method``):
 - ``dsrl``: the planner is frozen; a Gaussian policy picks its starting noise
   (:func:`~coopdrive.rl.dsrl.dsrl_actor`), and the planner integrates it with
   ``chain.steps`` deterministic steps.
+- ``rsu``: the RSU's per-track scorer against a frozen ego preset
+  (:class:`~coopdrive.rl.rsu.RsuAgent`), warm-started by imitation of a hand-written
+  RSU policy.
 
 The run folder:
 
     planner/        the fine-tuned planner (reinflow), an omniv2x checkpoint, or the
                     frozen one (dsrl)
     ego.toml        an ego agent preset that drives as the run trained (--ego OUT/ego.toml
-                    in coopdrive eval): the chain's steps without noise, or the DSRL mean
+                    in coopdrive eval): the chain's steps from x_0 ~ N(0, I), the DSRL
+                    noise policy's draws for dsrl
     rsu/, rsu-learned.toml   (rsu) the learned scorer, and an RSU agent preset naming it:
                     --rsu OUT/rsu-learned.toml in coopdrive eval and coopdrive sweep
     policy.safetensors   every trained module (noise head / noise policy / scorer, critic)
@@ -40,14 +44,13 @@ The run folder:
 
 Resuming continues the same run: the weights, the optimiser, the torch generator, the
 counters and metrics.csv are those of the last checkpoint, and the worlds start fresh
-episodes from the first seed no world had begun. Episodes that were cut by the kill are
+episodes above every seed begun (the first seed + frames + worlds). Episodes that were cut by the kill are
 not replayed (the simulator's state is not checkpointed), so a resumed run's later
 episodes differ from an uninterrupted run's.
 """
 
 from __future__ import annotations
 
-import copy
 import io
 import json
 import math
@@ -87,74 +90,6 @@ class RLRunSpec:
 
 def iteration_frames(preset: RLPreset) -> int:
     return preset.env.num_envs * preset.env.rollout_steps
-
-
-class EgoAgent:
-    """The ego's modules: the actor (for the loss), the rollout policy (actor then
-    action), the critic, the loss and the optimiser."""
-
-    def __init__(self, preset: RLPreset, planner, action_low, action_high):
-        from tensordict.nn import TensorDictModule, TensorDictSequential
-        from torchrl.objectives import ClipPPOLoss
-
-        from coopdrive.rl.actor import ChainToAction, reinflow_actor, value_critic
-        from coopdrive.rl.dsrl import NoiseToAction, dsrl_actor
-        from coopdrive.rl.env import planner_keys
-
-        self.preset, self.planner, self.keys = preset, planner, planner_keys(planner)
-        ppo, chain = preset.ppo, preset.chain
-        self.reference = None
-        if preset.method == "reinflow":
-            if ppo.kl_coef > 0:
-                self.reference = copy.deepcopy(planner).eval().requires_grad_(False)
-            self.actor = reinflow_actor(planner, self.keys, chain.steps, (chain.sigma_min, chain.sigma_max),
-                                        per_dimension=True)
-            self.action_key = "chain"
-            to_action = TensorDictModule(ChainToAction(planner, action_low, action_high), in_keys=["chain"],
-                                         out_keys=["action"])
-            groups = [(planner.parameters(), ppo.actor_lr), (self.actor.noise_head.parameters(), ppo.noise_lr)]
-        else:
-            self.actor = dsrl_actor(planner, self.keys)
-            self.action_key = "noise"
-            to_action = TensorDictModule(NoiseToAction(planner, self.keys, action_low, action_high, chain.steps),
-                                         in_keys=[*self.keys, "noise"], out_keys=["action"])
-            groups = [(self.actor.module[0].module.mlp.parameters(), ppo.actor_lr)]
-        self.policy = TensorDictSequential(self.actor, to_action)
-        self.critic = value_critic(planner, self.keys)
-        groups.append((self.critic.module.mlp.parameters(), ppo.critic_lr))
-        entropy = preset.method == "dsrl" and ppo.entropy_coef > 0
-        self.loss = ClipPPOLoss(self.actor, self.critic, clip_epsilon=ppo.clip_epsilon, entropy_bonus=entropy,
-                                entropy_coeff=ppo.entropy_coef if entropy else None, critic_coeff=ppo.critic_coef,
-                                normalize_advantage=True)
-        self.loss.set_keys(action=self.action_key, sample_log_prob=f"{self.action_key}_log_prob",
-                           value="state_value", advantage="advantage", value_target="value_target")
-        self.optimizer = torch.optim.Adam([{"params": [p for p in ps if p.requires_grad], "lr": lr}
-                                           for ps, lr in groups])
-
-    def anchor(self, mb) -> torch.Tensor | None:
-        """The KL anchor of a minibatch, per dimension, or None when ``kl_coef`` is 0:
-        ReinFlow's to the imitation planner along the stored chains; DSRL's to the
-        planner's own noise N(0, I), so the chosen noise stays where the planner was trained."""
-        if self.preset.ppo.kl_coef <= 0:
-            return None
-        from coopdrive.rl.actor import anchor_kl
-
-        dist = self.actor.get_dist(mb)
-        if self.reference is not None:
-            return anchor_kl(dist, self.reference, {k: mb[k] for k in self.keys}, mb[self.action_key])
-        prior = torch.distributions.Normal(torch.zeros_like(dist.base_dist.loc), torch.ones_like(dist.base_dist.scale))
-        return torch.distributions.kl_divergence(dist.base_dist, prior).mean()
-
-    def trained_modules(self) -> dict[str, torch.nn.Module]:
-        """The modules RL changes, by name (what policy.safetensors and state/ hold)."""
-        out = {"critic": self.critic.module.mlp}
-        if self.preset.method == "reinflow":
-            out["planner"] = self.planner
-            out["noise_head"] = self.actor.noise_head
-        else:
-            out["noise_policy"] = self.actor.module[0].module.mlp
-        return out
-
 
 
 def agent_state(agent) -> dict[str, torch.Tensor]:
@@ -411,6 +346,7 @@ def build_agent(preset: RLPreset, spec: RLRunSpec):
 
         return RsuAgent(preset)
     import omniv2x
+    from coopdrive.rl.ego import EgoAgent, action_box
 
     planner = omniv2x.load_planner(spec.init)
     planner.train()
@@ -445,15 +381,6 @@ def _budget_overrides(preset: RLPreset, spec: RLRunSpec) -> tuple[str, ...]:
     from coopdrive.sweep.cells import budget_overrides
 
     return budget_overrides(load_scenario(spec.scenario, spec.overrides), preset.env.budget_bps)
-
-
-def action_box() -> tuple[torch.Tensor, torch.Tensor]:
-    """The ego action space's bounds, (H, 2) each."""
-    from coopdrive.conventions import PLAN_STEPS
-    from coopdrive.environment.parallel import ACTION_HIGH, ACTION_LOW
-
-    return (torch.as_tensor(ACTION_LOW, dtype=torch.float32).expand(PLAN_STEPS, 2),
-            torch.as_tensor(ACTION_HIGH, dtype=torch.float32).expand(PLAN_STEPS, 2))
 
 
 def _write_outputs(out: Path, agent, save) -> None:
@@ -494,9 +421,8 @@ def rsu_preset_text(folder: Path) -> str:
 
 def _finish(out: Path, agent, summary: dict, iteration: int, frames: int, episodes: dict,
             say: Callable[[str], None]) -> dict[str, Any]:
-    from omniv2x.train import write_json_atomic
-
     from coopdrive.rl.curves import plot_curves
+    from omniv2x.train import write_json_atomic
 
     summary.update({"iterations": iteration, "frames": frames, **episodes, "policy": str(out / POLICY_FILE)})
     run = summary["settings"]["run"]

@@ -85,7 +85,7 @@ class ScoresToAction(nn.Module):
 
 class RsuAgent:
     """The RSU's actor, rollout policy, critic, loss and optimiser (the interface of
-    :class:`~coopdrive.rl.ppo.EgoAgent`)."""
+    :class:`~coopdrive.rl.ego.EgoAgent`)."""
 
     action_key = "scores"
 

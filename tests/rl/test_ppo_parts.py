@@ -12,11 +12,12 @@ import pytest
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "omniv2x"))
-import omniv2x  # noqa: E402
 from omniv2x_fixtures import make_batch, randomize, tiny_config  # noqa: E402
 
+import omniv2x  # noqa: E402
 from coopdrive.rl.config import load_rl_preset  # noqa: E402
-from coopdrive.rl.ppo import EgoAgent, action_box, advantages, episode_stats, rollout_buffer, update  # noqa: E402
+from coopdrive.rl.ego import EgoAgent, action_box  # noqa: E402
+from coopdrive.rl.ppo import advantages, episode_stats, rollout_buffer, update  # noqa: E402
 
 N, T = 2, 4
 
