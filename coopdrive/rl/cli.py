@@ -21,13 +21,14 @@ from coopdrive.cli_args import ArgumentValueError, integer, scenario
 
 def add_commands(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
-        "rl", help="fine-tune the OmniV2X planner with PPO (TorchRL) on collision, progress and comfort rewards",
+        "rl", help="PPO with TorchRL: fine-tune the OmniV2X planner, or learn what the RSU sends",
         description="Fine-tune an imitation-trained OmniV2X planner in closed loop with PPO: a TorchRL "
         "collector over N worlds, GAE, ClipPPOLoss and a critic on the pooled context. The preset "
         "'reinflow' makes the planner a stochastic chain of few noisy Euler steps with a learned noise "
         "scale and a KL anchor to the imitation planner; 'dsrl' trains a Gaussian policy over the frozen "
-        "planner's starting noise. Writes OUT/planner (an omniv2x checkpoint), metrics.csv, tb/ and "
-        "state/; rerunning the same command resumes.")
+        "planner's starting noise; 'ppo-rsu' trains the RSU's choice of tracks against a frozen ego. Writes "
+        "OUT/planner and OUT/ego.toml (an ego preset for coopdrive eval), or OUT/rsu-learned.toml, with "
+        "metrics.csv, tb/, curves.png and state/; rerunning the same command resumes.")
     p.add_argument("--init", metavar="RUN", help="the imitation run (or planner folder) the ego starts from "
                    "(default: the shipped planner; not with --preset ppo-rsu)")
     p.add_argument("--scenario", type=scenario, default="intersection-occluded",
@@ -36,7 +37,7 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
                    "not with --preset ppo-rsu, where the RSU is the learner)")
     p.add_argument("--steps", type=integer(1), required=True,
                    help="env steps to train for, over all worlds (rounded up to whole iterations)")
-    p.add_argument("--out", required=True, help="run folder (planner/, metrics.csv, tb/, state/, rl.json)")
+    p.add_argument("--out", required=True, help="run folder (planner/, ego.toml, metrics.csv, tb/, state/, rl.json)")
     p.add_argument("--preset", default="reinflow", help="RL preset: reinflow, dsrl, ppo-rsu (agents/*.toml "
                    "with role = 'rl') or a TOML path (default reinflow)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
