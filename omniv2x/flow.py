@@ -38,10 +38,18 @@ import torch.nn.functional as F
 from torch import nn
 
 from .config import PlannerConfig
+from .context import Context
 from .layers import Linear, RotaryEmbedding, TimestepEmbedding, additive_attn_mask
 from .planner import PlannerBase, register_kind
-from .sampling import (StochasticPlan, chain_log_prob, check_steps, euler, interpolate,
-                       stochastic_euler, time_grid)
+from .sampling import (
+    StochasticPlan,
+    chain_log_prob,
+    check_steps,
+    euler,
+    interpolate,
+    stochastic_euler,
+    time_grid,
+)
 
 N_MOD = 9  # shift, scale, gate for each of self-attention, cross-attention and MLP
 EPS = 1e-6
@@ -155,9 +163,10 @@ class FlowPlanner(PlannerBase):
 
     # --- the velocity field v(x_t, t | C) ---
 
-    def plan_context(self, batch: dict, reuse_kv: bool = True) -> PlanContext:
-        """Encode the context once per plan; with reuse_kv, project every block's K/V too."""
-        ctx = self.encode(batch)
+    def plan_context(self, batch: dict, reuse_kv: bool = True, context: Context | None = None) -> PlanContext:
+        """Encode the context once per plan (or take ``context``, ``encode(batch)`` already
+        computed); with reuse_kv, project every block's K/V too."""
+        ctx = self.encode(batch) if context is None else context
         return self.plan_from_context(ctx.tokens, ctx.mask, reuse_kv)
 
     def plan_from_context(self, tokens: torch.Tensor, mask: torch.Tensor, reuse_kv: bool = True) -> PlanContext:
@@ -251,19 +260,21 @@ class FlowPlanner(PlannerBase):
 
     def sample(self, batch: dict, steps: int | None = None,
                generator: torch.Generator | None = None, reuse_kv: bool = True,
-               noise: torch.Tensor | None = None) -> torch.Tensor:
+               noise: torch.Tensor | None = None, context: Context | None = None) -> torch.Tensor:
         """Euler-integrate `steps` (default cfg.sample_steps) -> (B, H, 2) displacements, m.
 
         `noise`: the starting state x_0 (B, H, 2) in normalised units, instead of drawing
         it from `generator`; a caller whose samples each have their own generator (one
-        per ego of a batched gym step) draws each row from its own.
+        per ego of a batched gym step) draws each row from its own. `context`: the
+        batch's `encode(batch)`, when the caller already computed it (a noise policy
+        that reads the context to choose `noise`), so the batch is not encoded twice.
 
         Runs under torch.inference_mode; the result is cloned out of it, so it is an
         ordinary tensor.
         """
         steps = check_steps(self.cfg.sample_steps if steps is None else steps)
         with torch.inference_mode():
-            plan = self.plan_context(batch, reuse_kv)
+            plan = self.plan_context(batch, reuse_kv, context)
             if noise is None:
                 x0 = self._noise(plan, generator)
             else:

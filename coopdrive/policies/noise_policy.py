@@ -29,7 +29,8 @@ class NoisePolicy(nn.Module):
     """Observation -> (loc, scale) of a Gaussian over x_0, each (B, H, 2).
 
     ``keys`` name the observation tensors ``forward`` takes, in order (the planner's
-    batch keys); :meth:`mean` takes a planner batch dict.
+    batch keys); :meth:`parameters_of` takes a planner batch dict, and
+    :meth:`parameters_from` the context the planner encoded from one.
     """
 
     def __init__(self, planner, keys: Sequence[str], hidden: int = 64, bounds: tuple[float, float] = SCALE_BOUNDS):
@@ -47,24 +48,22 @@ class NoisePolicy(nn.Module):
             self.mlp[-1].bias.view(h, 4)[:, :2] = 0.0
             self.mlp[-1].bias.view(h, 4)[:, 2:] = start
 
-    def forward(self, *observation: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        return self._parameters_of(dict(zip(self.keys, observation)))
+    def forward(self, *observation: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        """(loc, scale, tokens, mask): the noise distribution and the encoded context it was
+        read from, so a plan from the chosen noise need not encode the batch again."""
+        with torch.no_grad():
+            ctx = self.planner.encode(dict(zip(self.keys, observation)))
+        return (*self.parameters_from(ctx), ctx.tokens, ctx.mask)
 
-    def mean(self, batch: dict) -> torch.Tensor:
-        """(B, H, 2) the noise the policy means for a planner batch (its deterministic action)."""
-        return self._parameters_of(batch)[0]
-
-    def draw(self, batch: dict, eps: torch.Tensor) -> torch.Tensor:
-        """(B, H, 2) loc + scale * eps: the policy's noise for standard normal draws ``eps``
-        (eps = 0: its mean)."""
-        loc, scale = self._parameters_of(batch)
-        return loc + scale * eps
-
-    def _parameters_of(self, batch: dict) -> tuple[torch.Tensor, torch.Tensor]:
+    def parameters_of(self, batch: dict) -> tuple[torch.Tensor, torch.Tensor]:
+        """(loc, scale) for a planner batch."""
         with torch.no_grad():
             ctx = self.planner.encode(batch)
-            summary = pool_tokens(ctx.tokens, ctx.mask)
-        out = self.mlp(summary).view(-1, self.planner.cfg.horizon, 4)
+        return self.parameters_from(ctx)
+
+    def parameters_from(self, ctx) -> tuple[torch.Tensor, torch.Tensor]:
+        """(loc, scale) for an encoded context (``planner.encode(batch)``), read detached."""
+        out = self.mlp(pool_tokens(ctx.tokens.detach(), ctx.mask)).view(-1, self.planner.cfg.horizon, 4)
         low, high = self.bounds
         scale = low + (high - low) * torch.sigmoid(out[..., 2:])
         return out[..., :2], scale

@@ -180,9 +180,11 @@ class Omniv2xEgo:
         if isinstance(model, FlowPlanner):  # each ego's starting noise from its own generator
             eps = first.params.noise_scale * torch.cat(
                 [torch.randn((1, model.cfg.horizon, 2), generator=p.generator) for p in policies])
-            if first.noise_policy is not None:  # DSRL: the noise policy's draw (its mean for noise_scale 0)
+            if first.noise_policy is not None:  # DSRL: loc + scale * eps (its mean for noise_scale 0)
                 with torch.no_grad():
-                    eps = first.noise_policy.draw(batch, eps.to(first.params.device))
+                    kwargs["context"] = model.encode(batch)  # encoded once, for the noise policy and the plan
+                    loc, scale = first.noise_policy.parameters_from(kwargs["context"])
+                eps = loc + scale * eps.to(first.params.device)
             kwargs["noise"] = eps
         disp = model.sample(batch, steps=first.params.steps, **kwargs)  # (B, 6, 2) m
         out = disp.detach().to("cpu", torch.float32).numpy()

@@ -19,6 +19,7 @@ from torch import nn
 from torch.distributions import Independent, Normal
 
 from coopdrive.policies.noise_policy import NoisePolicy
+from omniv2x.context import Context
 
 SAMPLE_STEPS = 20  # the frozen planner plans with its imitation-time Euler steps
 
@@ -36,28 +37,32 @@ class IndependentNormal(Independent):
 
 
 def dsrl_actor(planner, observation_keys: Sequence[str]):
-    """A ``ProbabilisticActor`` writing ``noise`` = x_0 (B, H, 2) and ``noise_log_prob``;
-    the planner's parameters are frozen (``requires_grad = False``)."""
+    """A ``ProbabilisticActor`` writing ``noise`` = x_0 (B, H, 2) and ``noise_log_prob``,
+    and the encoded context (``tokens``, ``mask``) :class:`NoiseToAction` plans from; the
+    planner's parameters are frozen (``requires_grad = False``)."""
     from tensordict.nn import InteractionType, TensorDictModule
     from torchrl.modules import ProbabilisticActor
 
     for p in planner.parameters():
         p.requires_grad_(False)
     params = TensorDictModule(NoisePolicy(planner, observation_keys), in_keys=list(observation_keys),
-                              out_keys=["loc", "scale"])
+                              out_keys=["loc", "scale", "tokens", "mask"])
     return ProbabilisticActor(params, in_keys=["loc", "scale"], out_keys=["noise"],
                               distribution_class=IndependentNormal, return_log_prob=True,
                               default_interaction_type=InteractionType.RANDOM)
 
 
-def plan_from_noise(planner, batch: dict, noise: torch.Tensor, steps: int = SAMPLE_STEPS) -> torch.Tensor:
-    """(B, H, 2) displacements [m]: the frozen planner integrated from ``noise`` (B, H, 2)."""
-    return planner.sample(batch, steps=steps, noise=noise)
+def plan_from_noise(planner, batch: dict, noise: torch.Tensor, steps: int = SAMPLE_STEPS,
+                    context: Context | None = None) -> torch.Tensor:
+    """(B, H, 2) displacements [m]: the frozen planner integrated from ``noise`` (B, H, 2);
+    ``context``: ``planner.encode(batch)`` when already computed."""
+    return planner.sample(batch, steps=steps, noise=noise, context=context)
 
 
 class NoiseToAction(nn.Module):
-    """(observation, noise) -> the env's action: the frozen planner's plan from that noise
-    with ``steps`` Euler steps, clamped to the action box ``low``..``high`` (H, 2)."""
+    """(observation, its encoded tokens and mask, noise) -> the env's action: the frozen
+    planner's plan from that noise with ``steps`` Euler steps, from the context the noise
+    policy already encoded, clamped to the action box ``low``..``high`` (H, 2)."""
 
     def __init__(self, planner, keys: Sequence[str], low: torch.Tensor, high: torch.Tensor,
                  steps: int = SAMPLE_STEPS):
@@ -67,7 +72,8 @@ class NoiseToAction(nn.Module):
         self.register_buffer("high", torch.as_tensor(high, dtype=torch.float32))
 
     def forward(self, *inputs: torch.Tensor) -> torch.Tensor:
-        *observation, noise = inputs
+        *observation, tokens, mask, noise = inputs
         with torch.no_grad():
-            plan = plan_from_noise(self.planner, dict(zip(self.keys, observation)), noise, self.steps)
+            plan = plan_from_noise(self.planner, dict(zip(self.keys, observation)), noise, self.steps,
+                                   Context(tokens, mask, None))
         return torch.maximum(torch.minimum(plan, self.high), self.low)

@@ -45,7 +45,7 @@ class EgoAgent:
             self.actor = dsrl_actor(planner, self.keys)
             self.action_key = "noise"
             to_action = TensorDictModule(NoiseToAction(planner, self.keys, action_low, action_high, chain.steps),
-                                         in_keys=[*self.keys, "noise"], out_keys=["action"])
+                                         in_keys=[*self.keys, "tokens", "mask", "noise"], out_keys=["action"])
             groups = [(self.actor.module[0].module.mlp.parameters(), ppo.actor_lr)]
         self.policy = TensorDictSequential(self.actor, to_action)
         self.critic = value_critic(planner, self.keys)

@@ -129,6 +129,12 @@ def test_dsrl_steers_the_frozen_planners_noise(setup):
     assert noise.shape == (5, planner.cfg.horizon, 2) and lp.shape == (5,)
     batch = {k: td[k] for k in keys}
     assert torch.equal(plan_from_noise(planner, batch, noise), planner.sample(batch, steps=20, noise=noise))
+    # the rollout plans from the context the noise policy encoded: the same plan as encoding again
+    from coopdrive.rl.dsrl import NoiseToAction
+
+    box = torch.full((planner.cfg.horizon, 2), 1e6)
+    shared = NoiseToAction(planner, keys, -box, box)(*[td[k] for k in keys], out["tokens"], out["mask"], noise)
+    torch.testing.assert_close(shared, plan_from_noise(planner, batch, noise), atol=1e-6, rtol=1e-6)
     with set_exploration_type(ExplorationType.DETERMINISTIC):
         mean = actor(td.clone())["noise"]
     assert torch.equal(mean, torch.zeros_like(mean))  # the head starts at loc 0: the planner's own mean noise

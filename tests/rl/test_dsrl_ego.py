@@ -32,7 +32,7 @@ def test_the_ego_plans_from_the_noise_policys_mean(tmp_path):
     plan = mean_ego.plan(obs["ego_0"], None)
     batch = collate([mean_ego.inputs(obs["ego_0"])])
     with torch.no_grad():
-        loc, scale = policy._parameters_of(batch)
+        loc, scale = policy.parameters_of(batch)
         expected = plain.model.sample(batch, steps=4, noise=loc)[0].numpy()
     assert float(loc.abs().sum()) > 0  # a real steer, not the zero noise
     np.testing.assert_allclose(plan, expected, atol=1e-5)
@@ -54,7 +54,7 @@ def test_a_fresh_noise_policy_is_the_planners_own_noise():
     env = CoopDriveEnv("intersection-occluded", observe_ego_status=True)
     obs, _ = env.reset(seed=1)
     with torch.no_grad():
-        loc, scale = policy._parameters_of(collate([plain.inputs(obs["ego_0"])]))
+        loc, scale = policy.parameters_of(collate([plain.inputs(obs["ego_0"])]))
     assert torch.equal(loc, torch.zeros_like(loc))
     torch.testing.assert_close(scale, torch.ones_like(scale))
 
