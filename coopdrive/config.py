@@ -98,6 +98,23 @@ def read_toml(path: Path) -> dict[str, Any]:
         raise ConfigError(f"{path}: cannot be read ({e.strerror})") from None
 
 
+def role_preset_names(role: str) -> list[str]:
+    """The shipped agent presets whose ``role`` is ``role`` (``"train"``, ``"rl"``, ...)."""
+    return [n for n in preset_names("agents") if read_toml(resolve_preset("agents", n)).get("role") == role]
+
+
+def load_role_preset(cls: type[T], name_or_path: str, role: str, what: str, overrides: Sequence[str] = ()) -> T:
+    """The agent preset ``name_or_path`` (``agents/<name>.toml`` or a path) as ``cls``, with
+    ``--set`` overrides; a preset of another role is a :class:`ConfigError` naming the
+    ones of ``role`` (``what`` says what one is: "a training recipe", "an RL preset")."""
+    path = resolve_preset("agents", name_or_path)
+    data = read_toml(path)
+    if data.get("role") != role:
+        raise ConfigError(f"{path}: role={data.get('role')!r}: not {what} (role = {role!r}); "
+                          f"the presets with role = {role!r} are {', '.join(role_preset_names(role))}")
+    return from_toml_data(cls, data, str(path), overrides)
+
+
 def preset_summary(kind: str, name: str) -> str:
     """The one-line ``summary`` a preset declares at its top level."""
     data = read_toml(resolve_preset(kind, name))

@@ -42,7 +42,7 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Literal, Sequence
 
-from coopdrive.config import ConfigError, check, from_toml_data, read_toml, resolve_preset
+from coopdrive.config import check, load_role_preset, role_preset_names
 
 RECIPE_ROLE = "train"
 
@@ -143,16 +143,9 @@ class TrainRecipe:
 
 def load_recipe(name_or_path: str, overrides: Sequence[str] = ()) -> TrainRecipe:
     """The recipe preset ``name_or_path`` (``agents/<name>.toml`` or a path) with ``--set`` overrides."""
-    path = resolve_preset("agents", name_or_path)
-    data = read_toml(path)
-    if data.get("role") != RECIPE_ROLE:
-        raise ConfigError(f"{path}: role={data.get('role')!r}: not a training recipe (role = {RECIPE_ROLE!r}); "
-                          f"the recipes are {', '.join(recipe_names())}")
-    return from_toml_data(TrainRecipe, data, str(path), overrides)
+    return load_role_preset(TrainRecipe, name_or_path, RECIPE_ROLE, "a training recipe", overrides)
 
 
 def recipe_names() -> list[str]:
     """The shipped recipes: the agent presets whose role is ``train``."""
-    from coopdrive.config import preset_names
-
-    return [n for n in preset_names("agents") if read_toml(resolve_preset("agents", n)).get("role") == RECIPE_ROLE]
+    return role_preset_names(RECIPE_ROLE)

@@ -31,13 +31,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Literal
 
-from coopdrive.config import (
-    ConfigError,
-    check,
-    from_toml_data,
-    read_toml,
-    resolve_preset,
-)
+from coopdrive.config import check, load_role_preset, role_preset_names
 from coopdrive.metrics.rewards import RewardConfig
 
 RL_ROLE = "rl"
@@ -151,16 +145,9 @@ class RLPreset:
 
 def load_rl_preset(name_or_path: str, overrides: Sequence[str] = ()) -> RLPreset:
     """The RL preset ``name_or_path`` (``agents/<name>.toml`` or a path) with ``--set`` overrides."""
-    path = resolve_preset("agents", name_or_path)
-    data = read_toml(path)
-    if data.get("role") != RL_ROLE:
-        raise ConfigError(f"{path}: role={data.get('role')!r}: not an RL preset (role = {RL_ROLE!r}); "
-                          f"the RL presets are {', '.join(rl_preset_names())}")
-    return from_toml_data(RLPreset, data, str(path), overrides)
+    return load_role_preset(RLPreset, name_or_path, RL_ROLE, "an RL preset", overrides)
 
 
 def rl_preset_names() -> list[str]:
     """The shipped RL presets: the agent presets whose role is ``rl``."""
-    from coopdrive.config import preset_names
-
-    return [n for n in preset_names("agents") if read_toml(resolve_preset("agents", n)).get("role") == RL_ROLE]
+    return role_preset_names(RL_ROLE)
