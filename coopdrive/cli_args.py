@@ -137,3 +137,13 @@ def scenario(text: str) -> str:
 
 AGENT_HELP = "agent preset: a name from `coopdrive agents`, an RSU preset's short name (risk = rsu-risk), or a .toml path"
 SCENARIO_HELP = "scenario: a name from `coopdrive scenarios` or a .toml path"
+
+
+def add_resume_flags(p: argparse.ArgumentParser) -> None:
+    """``--resume`` (the default: continue the run in OUT) and ``--restart`` (start over in
+    OUT, whatever it holds), as ``args.resume``; the commands that write resumable runs share them."""
+    mode = p.add_mutually_exclusive_group()
+    mode.add_argument("--resume", dest="resume", action="store_true", default=True,
+                      help="continue a run in OUT (the default)")
+    mode.add_argument("--restart", dest="resume", action="store_false",
+                      help="start from the beginning even if OUT holds a run's state")

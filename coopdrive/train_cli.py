@@ -6,7 +6,7 @@ import argparse
 import json
 import sys
 
-from coopdrive.cli_args import ArgumentValueError, integer, number
+from coopdrive.cli_args import ArgumentValueError, add_resume_flags, integer, number
 
 RECIPES_HELP = "a training recipe: pretrain, finetune, scratch (agents/*.toml with role = 'train') or a TOML path"
 
@@ -29,11 +29,7 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--device", default="auto", help="auto (CUDA when present), cpu, cuda or cuda:N")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="recipe override, e.g. optim.lr=5e-4 or data.0.episodes=50 (repeatable)")
-    mode = p.add_mutually_exclusive_group()
-    mode.add_argument("--resume", dest="resume", action="store_true", default=True,
-                      help="continue a run in OUT (the default)")
-    mode.add_argument("--restart", dest="resume", action="store_false",
-                      help="train from step 0 even if OUT holds a run's state")
+    add_resume_flags(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.add_argument("--json", action="store_true", help="end with one JSON object of the run's summary")
     p.set_defaults(func=run)

@@ -16,7 +16,7 @@ import argparse
 import json
 import sys
 
-from coopdrive.cli_args import ArgumentValueError, integer, scenario
+from coopdrive.cli_args import ArgumentValueError, add_resume_flags, integer, scenario
 
 
 def add_commands(subparsers: argparse._SubParsersAction) -> None:
@@ -44,11 +44,7 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
                    help="preset override, e.g. ppo.clip_epsilon=0.02 or env.num_envs=4 (repeatable)")
     p.add_argument("--env-set", dest="env_overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="scenario override, applied after the preset's rewards (repeatable)")
-    mode = p.add_mutually_exclusive_group()
-    mode.add_argument("--resume", dest="resume", action="store_true", default=True,
-                      help="continue a run in OUT (the default)")
-    mode.add_argument("--restart", dest="resume", action="store_false",
-                      help="refuse to touch OUT if it holds a run (start elsewhere)")
+    add_resume_flags(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="end with one JSON object of the run's summary")
     p.set_defaults(func=run)

@@ -241,15 +241,13 @@ def train_rl(preset: RLPreset, spec: RLRunSpec, out: str | Path, *, resume: bool
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     state_dir = recover_state(out)
-    if state_dir is not None and not resume:
-        raise ConfigError(f"{out} holds an RL run's state; resume it (the default) or choose another --out")
     settings = {"preset": jsonable(asdict(preset)), "run": jsonable(asdict(spec))}
     saved = None
-    if state_dir is not None:
+    if state_dir is not None and resume:  # without resume, the run starts over and overwrites it
         saved = torch.load(state_dir / STATE_FILE, weights_only=True)
         if saved["settings"] != json.dumps(settings, sort_keys=True):
             raise ConfigError(f"{out} holds a run with other settings (its state/ was written for "
-                              f"{saved['settings'][:200]}...); use another --out")
+                              f"{saved['settings'][:200]}...); use another --out, or --restart to start over")
     torch.manual_seed(preset.ppo.seed)
     agent = build_agent(preset, spec)
     generator = torch.Generator().manual_seed(preset.ppo.seed + 1)

@@ -138,6 +138,17 @@ def test_a_folder_with_another_runs_state_is_refused(tmp_path):
     assert len(_rows(tmp_path)) == 1  # nothing of the first run was lost
 
 
+def test_restart_starts_over_in_a_folder_holding_a_run(tmp_path):
+    first = _rl("--steps", "16", "--out", str(tmp_path), *TINY)
+    assert first.returncode == 0, first.stderr
+    again = _rl("--steps", "8", "--out", str(tmp_path), *TINY, "--set", "ppo.clip_epsilon=0.3", "--restart")
+    assert again.returncode == 0, again.stderr
+    assert "resuming" not in again.stdout
+    assert [int(r["step"]) for r in _rows(tmp_path)] == [1]  # the old rows are gone, not appended to
+    saved = torch.load(tmp_path / "state" / "trainer.pt", weights_only=True)
+    assert int(saved["iteration"]) == 1 and '"clip_epsilon": 0.3' in saved["settings"]
+
+
 @pytest.mark.parametrize("args, message", [
     (["--preset", "pretrain"], "not an RL preset"),
     (["--set", "ppo.gamma=2"], "gamma=2.0 is not allowed"),
